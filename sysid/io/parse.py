@@ -1,0 +1,227 @@
+"""Line-level CSV parsing shared by canonical and foreign logs.
+
+The parser never drops a line silently: every data line after the header is
+either returned as a numeric row (with its 1-based line number) or listed as
+a :class:`CorruptLine` with the reason.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import LogFormatError
+
+__all__ = ["CorruptLine", "ParsedTable", "parse_csv"]
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\-\[\]/ ]*$")
+_META = re.compile(r"^#\s*([^:]+?)\s*:\s*(.*?)\s*$")
+# characters allowed in a numeric data line
+_CLEAN = re.compile(r"^[0-9eE+\-.,\s]*$")
+
+
+@dataclass(frozen=True)
+class CorruptLine:
+    """A data line that was skipped.
+
+    Attributes
+    ----------
+    line : int
+        1-based line number in the file.
+    reason : str
+        Why it was skipped.
+    """
+
+    line: int
+    reason: str
+
+    def to_dict(self):
+        return {"line": self.line, "reason": self.reason}
+
+
+@dataclass(frozen=True)
+class ParsedTable:
+    """The numeric content of a CSV log.
+
+    Attributes
+    ----------
+    path : str
+    encoding : str
+        ``"utf-8"`` or ``"latin-1"``.
+    metadata : dict
+        ``# key: value`` lines before the header, values as strings.
+    columns : tuple of str
+        Header names.
+    header_line : int
+        1-based line number of the header.
+    values : ndarray, shape (n_rows, n_columns)
+        Parsed data rows, in file order.
+    line_numbers : ndarray of int, shape (n_rows,)
+        1-based line number of every row of ``values``.
+    corrupt : tuple of CorruptLine
+        Skipped data lines.
+    n_data_lines : int
+        Number of lines after the header (rows plus corrupt).
+    """
+
+    path: str
+    encoding: str
+    metadata: dict
+    columns: tuple
+    header_line: int
+    values: np.ndarray
+    line_numbers: np.ndarray
+    corrupt: tuple = field(default_factory=tuple)
+    n_data_lines: int = 0
+
+    def column(self, name):
+        """Return the values of column ``name`` (1-D float array)."""
+        return self.values[:, self.columns.index(name)]
+
+
+def _decode(path, raw):
+    if not raw.strip():
+        raise LogFormatError(path, "file is empty")
+    head = raw[:4096]
+    control = sum(1 for b in head if b < 9 or 13 < b < 32 or b == 127)
+    if b"\x00" in head or control > 0.05 * len(head):
+        raise LogFormatError(
+            path, "file is binary, not a CSV text log (found NUL or control bytes in the first 4 KiB)"
+        )
+    try:
+        return raw.decode("utf-8"), "utf-8"
+    except UnicodeDecodeError:
+        return raw.decode("latin-1"), "latin-1"
+
+
+def parse_csv(path, *, required=()):
+    """Parse a comma-separated log with optional ``# key: value`` metadata.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    required : sequence of str
+        Columns that must be in the header.
+
+    Returns
+    -------
+    ParsedTable
+
+    Raises
+    ------
+    LogFormatError
+        Missing or empty file, binary content, no header, duplicate or
+        missing columns, or no parsable data row at all.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise LogFormatError(path, "no such file") from None
+    except IsADirectoryError:
+        raise LogFormatError(path, "is a directory, expected a CSV file") from None
+    except OSError as exc:
+        raise LogFormatError(path, f"cannot be read ({exc.strerror})") from None
+    text, encoding = _decode(path, raw)
+    lines = text.splitlines()
+    if text.startswith("\ufeff"):
+        lines[0] = lines[0][1:]
+
+    metadata = {}
+    header_idx = None
+    for i, line in enumerate(lines):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            m = _META.match(stripped)
+            if m:
+                metadata[m.group(1)] = m.group(2)
+            continue
+        header_idx = i
+        break
+    if header_idx is None:
+        raise LogFormatError(path, "no header row (only metadata or blank lines)")
+    columns = tuple(c.strip() for c in lines[header_idx].split(","))
+    bad = [c for c in columns if not _NAME.match(c)]
+    if bad:
+        raise LogFormatError(
+            path,
+            f"expected a header row of column names, got {lines[header_idx][:60]!r}",
+            line=header_idx + 1,
+        )
+    dup = sorted({c for c in columns if columns.count(c) > 1})
+    if dup:
+        raise LogFormatError(path, f"duplicate column name(s) {', '.join(dup)}", line=header_idx + 1)
+    missing = [c for c in required if c not in columns]
+    if missing:
+        raise LogFormatError(
+            path,
+            f"required column(s) missing: {', '.join(missing)}; the header has {', '.join(columns)}",
+            line=header_idx + 1,
+            column=missing[0],
+        )
+
+    ncol = len(columns)
+    rows = []
+    numbers = []
+    corrupt = []
+    body = lines[header_idx + 1 :]
+    # a final empty line is the file's terminator, not a data line
+    while body and not body[-1].strip():
+        body.pop()
+    for offset, line in enumerate(body):
+        lineno = header_idx + 2 + offset
+        if not line.strip():
+            corrupt.append(CorruptLine(lineno, "empty line"))
+            continue
+        if not _CLEAN.match(line):
+            if line.lstrip().startswith("#"):
+                corrupt.append(CorruptLine(lineno, "comment line inside the data"))
+                continue
+            odd = next(ch for ch in line if not _CLEAN.match(ch))
+            if odd.isprintable() and odd.isascii() and odd.isalpha():
+                reason = f"unparsable number (letter {odd!r})"
+                low = line.lower()
+                if "nan" in low or "inf" in low:
+                    reason = "non-finite value (NaN or Inf)"
+            else:
+                reason = f"stray bytes (character {odd!r})"
+            corrupt.append(CorruptLine(lineno, reason))
+            continue
+        fields = line.split(",")
+        if len(fields) != ncol:
+            corrupt.append(CorruptLine(lineno, f"wrong field count: expected {ncol}, got {len(fields)}"))
+            continue
+        try:
+            row = [float(f) for f in fields]
+        except ValueError:
+            corrupt.append(CorruptLine(lineno, "unparsable number"))
+            continue
+        if not all(math.isfinite(v) for v in row):
+            corrupt.append(CorruptLine(lineno, "non-finite value (NaN or Inf)"))
+            continue
+        rows.append(row)
+        numbers.append(lineno)
+    if not rows:
+        if corrupt:
+            raise LogFormatError(
+                path, f"every data row is corrupt ({len(corrupt)} lines; first: line {corrupt[0].line}, {corrupt[0].reason})"
+            )
+        raise LogFormatError(path, "no data rows after the header", line=header_idx + 1)
+    return ParsedTable(
+        path=str(path),
+        encoding=encoding,
+        metadata=metadata,
+        columns=columns,
+        header_line=header_idx + 1,
+        values=np.asarray(rows, dtype=float),
+        line_numbers=np.asarray(numbers, dtype=np.int64),
+        corrupt=tuple(corrupt),
+        n_data_lines=len(body),
+    )

@@ -1,0 +1,215 @@
+"""The ingest report: what the reader kept, skipped and changed, per file."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .parse import CorruptLine
+
+__all__ = ["SegmentInfo", "FileReport", "IngestReport"]
+
+
+@dataclass(frozen=True)
+class SegmentInfo:
+    """A run of consecutive samples without a gap.
+
+    Attributes
+    ----------
+    start : int
+        Index of the first sample, counted in input samples from the file's
+        first kept sample (for canonical logs: unwrapped ``seq`` minus the first
+        kept ``seq``).
+    length : int
+        Number of input samples (kept plus gap-filled ones).
+    used : bool
+        False when the segment is shorter than the minimum length.
+    output_length : int
+        Number of samples at the target sampling time (differs from
+        ``length`` when the log was resampled).
+    t_start : float
+        Time of the first sample in seconds from the file's first sample.
+    """
+
+    start: int
+    length: int
+    used: bool
+    output_length: int
+    t_start: float
+
+    def to_dict(self):
+        return {
+            "start": self.start,
+            "length": self.length,
+            "used": self.used,
+            "output_length": self.output_length,
+            "t_start": round(self.t_start, 9),
+        }
+
+
+@dataclass(frozen=True)
+class FileReport:
+    """Exact accounting of one log file.
+
+    Every data line after the header is counted once:
+    ``rows == kept + duplicates + conflicts + corrupt + outside_window``.
+    The segments cover exactly the kept samples plus ``filled_samples``.
+    """
+
+    path: str
+    format: str
+    encoding: str
+    experiment: str
+    Ts: float
+    rows: int
+    kept: int
+    missing_samples: int
+    duplicates: int
+    conflict_lines: tuple
+    reordered: int
+    corrupt_lines: tuple
+    outside_window: int
+    filled_samples: int
+    segments: tuple
+    sampling: dict
+    resampling: str | None = None
+    fill_method: str = "none"
+    min_segment_s: float = 0.0
+    warnings: tuple = field(default_factory=tuple)
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def conflicts(self):
+        return len(self.conflict_lines)
+
+    @property
+    def corrupt(self):
+        return len(self.corrupt_lines)
+
+    @property
+    def used_samples(self):
+        """Output samples in segments long enough to be used."""
+        return sum(s.output_length for s in self.segments if s.used)
+
+    @property
+    def unused_segments(self):
+        return sum(1 for s in self.segments if not s.used)
+
+    def to_dict(self):
+        return {
+            "path": self.path,
+            "format": self.format,
+            "encoding": self.encoding,
+            "experiment": self.experiment,
+            "Ts": self.Ts,
+            "rows": self.rows,
+            "kept": self.kept,
+            "missing_samples": self.missing_samples,
+            "duplicates": self.duplicates,
+            "conflicts": self.conflicts,
+            "conflict_lines": list(self.conflict_lines),
+            "reordered": self.reordered,
+            "corrupt_lines": [c.to_dict() for c in self.corrupt_lines],
+            "outside_window": self.outside_window,
+            "filled_samples": self.filled_samples,
+            "fill_method": self.fill_method,
+            "min_segment_s": self.min_segment_s,
+            "segments": [s.to_dict() for s in self.segments],
+            "used_samples": self.used_samples,
+            "sampling": dict(self.sampling),
+            "resampling": self.resampling,
+            "warnings": list(self.warnings),
+            "metadata": dict(self.metadata),
+        }
+
+    @classmethod
+    def from_dict(cls, d):
+        return cls(
+            path=d["path"],
+            format=d["format"],
+            encoding=d["encoding"],
+            experiment=d["experiment"],
+            Ts=d["Ts"],
+            rows=d["rows"],
+            kept=d["kept"],
+            missing_samples=d["missing_samples"],
+            duplicates=d["duplicates"],
+            conflict_lines=tuple(d["conflict_lines"]),
+            reordered=d["reordered"],
+            corrupt_lines=tuple(CorruptLine(c["line"], c["reason"]) for c in d["corrupt_lines"]),
+            outside_window=d["outside_window"],
+            filled_samples=d["filled_samples"],
+            segments=tuple(
+                SegmentInfo(s["start"], s["length"], s["used"], s["output_length"], s["t_start"])
+                for s in d["segments"]
+            ),
+            sampling=d["sampling"],
+            resampling=d["resampling"],
+            fill_method=d["fill_method"],
+            min_segment_s=d["min_segment_s"],
+            warnings=tuple(d["warnings"]),
+            metadata=d["metadata"],
+        )
+
+
+@dataclass(frozen=True)
+class IngestReport:
+    """The reports of all files of a dataset."""
+
+    files: tuple
+
+    def to_dict(self):
+        return {"files": [f.to_dict() for f in self.files]}
+
+    def table(self):
+        """Return the report as a fixed-width text table plus the details."""
+        head = ("file", "exp", "rows", "kept", "missing", "dup", "confl", "corrupt", "segments", "used s")
+        body = []
+        for f in self.files:
+            name = f.path if len(f.path) <= 28 else "..." + f.path[-25:]
+            segs = f"{len(f.segments)}" + (f" ({f.unused_segments} short)" if f.unused_segments else "")
+            body.append(
+                (
+                    name,
+                    f.experiment,
+                    str(f.rows),
+                    str(f.kept),
+                    str(f.missing_samples),
+                    str(f.duplicates),
+                    str(f.conflicts),
+                    str(f.corrupt),
+                    segs,
+                    f"{f.used_samples * f.Ts:.2f}",
+                )
+            )
+        widths = [max(len(r[i]) for r in [head, *body]) for i in range(len(head))]
+        fmt = "  ".join(f"{{:<{w}}}" if i < 2 else f"{{:>{w}}}" for i, w in enumerate(widths))
+        out = [fmt.format(*head), fmt.format(*("-" * w for w in widths))]
+        out += [fmt.format(*r) for r in body]
+        for f in self.files:
+            notes = []
+            if f.corrupt_lines:
+                shown = ", ".join(f"line {c.line}: {c.reason}" for c in f.corrupt_lines[:5])
+                more = f" (+{f.corrupt - 5} more in ingest.json)" if f.corrupt > 5 else ""
+                notes.append(f"corrupt lines skipped: {shown}{more}")
+            if f.conflict_lines:
+                shown = ", ".join(str(x) for x in f.conflict_lines[:5])
+                notes.append(f"conflicting copies (same seq, other content) skipped at lines {shown}")
+            if f.reordered:
+                notes.append(f"{f.reordered} out-of-order packets put back in place")
+            if f.filled_samples:
+                notes.append(f"{f.filled_samples} missing samples filled ({f.fill_method})")
+            if f.outside_window:
+                notes.append(f"{f.outside_window} rows outside the schema's time windows")
+            short = [s for s in f.segments if not s.used]
+            if short:
+                notes.append(
+                    f"{len(short)} segment(s) shorter than {f.min_segment_s:g} s not used "
+                    f"({sum(s.length for s in short)} samples)"
+                )
+            if f.resampling:
+                notes.append(f.resampling)
+            notes.extend(f.warnings)
+            if notes:
+                out.append(f"{f.path}:")
+                out.extend(f"  - {n}" for n in notes)
+        return "\n".join(out)
