@@ -215,6 +215,8 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
     )
     all_units = dict(DEFAULT_UNITS)
     all_units.update(units)
+    all_units["u"] = all_units["u1"]
+    all_units["theta_dot"] = all_units["theta1_dot"]
     return LogData(str(path), experiment, options.Ts, metadata, all_units, tuple(segments), report)
 
 

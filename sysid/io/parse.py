@@ -184,14 +184,14 @@ def parse_csv(path, *, required=()):
             if line.lstrip().startswith("#"):
                 corrupt.append(CorruptLine(lineno, "comment line inside the data"))
                 continue
-            odd = next(ch for ch in line if not _CLEAN.match(ch))
-            if odd.isprintable() and odd.isascii() and odd.isalpha():
-                reason = f"unparsable number (letter {odd!r})"
-                low = line.lower()
-                if "nan" in low or "inf" in low:
-                    reason = "non-finite value (NaN or Inf)"
+            stray = next((ch for ch in line if not (ch.isascii() and ch.isprintable())), None)
+            if stray is not None:
+                reason = f"stray bytes (character {stray!r})"
+            elif "nan" in line.lower() or "inf" in line.lower():
+                reason = "non-finite value (NaN or Inf)"
             else:
-                reason = f"stray bytes (character {odd!r})"
+                odd = next(ch for ch in line if not _CLEAN.match(ch))
+                reason = f"unparsable number (character {odd!r})"
             corrupt.append(CorruptLine(lineno, reason))
             continue
         fields = line.split(",")

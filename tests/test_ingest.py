@@ -1,0 +1,202 @@
+"""Canonical log reader: every link fault on hand-made logs, counted exactly."""
+
+import numpy as np
+import pytest
+
+from sysid import LogFormatError, OptionError, ReadOptions, read_log, read_logs
+from conftest import make_log, row
+
+OPT = ReadOptions(min_segment_s=0.0)
+
+
+def check_accounting(rep):
+    assert rep.rows == rep.kept + rep.duplicates + rep.conflicts + rep.corrupt + rep.outside_window
+    assert sum(s.length for s in rep.segments) == rep.kept + rep.filled_samples
+
+
+def test_clean_log_is_one_segment(tmp_path):
+    p = make_log(tmp_path / "a.csv", [row(k, k) for k in range(100)])
+    lg = read_log(p, options=OPT)
+    r = lg.report
+    assert (r.rows, r.kept, r.missing_samples, r.duplicates, r.conflicts, r.corrupt) == (100, 100, 0, 0, 0, 0)
+    assert [(s.start, s.length) for s in r.segments] == [(0, 100)]
+    seg = lg.segments[0]
+    k = np.arange(100)
+    np.testing.assert_allclose(seg.signals["u1"], np.round(np.sin(0.1 * k), 6))
+    check_accounting(r)
+
+
+def test_counter_wrap_without_loss_is_continuous(tmp_path):
+    seqs = [(65530 + k) % 65536 for k in range(20)]
+    lg = read_log(make_log(tmp_path / "a.csv", [row(s, k) for k, s in enumerate(seqs)]), options=OPT)
+    assert lg.report.missing_samples == 0
+    assert [(s.start, s.length) for s in lg.report.segments] == [(0, 20)]
+
+
+def test_lost_packets_across_wrap_are_counted_and_split(tmp_path):
+    # seq 65533, 65534, then 65535, 0, 1 lost, then 2..9
+    ks = [0, 1] + list(range(5, 13))
+    lines = [row((65533 + k) % 65536, k) for k in ks]
+    r = read_log(make_log(tmp_path / "a.csv", lines), options=OPT).report
+    assert r.missing_samples == 3
+    assert [(s.start, s.length) for s in r.segments] == [(0, 2), (5, 8)]
+    check_accounting(r)
+
+
+def test_duplicates_dropped_and_conflicts_reported(tmp_path):
+    lines = [row(k, k) for k in range(10)]
+    lines.insert(4, row(3, 3))  # exact copy of seq 3 -> duplicate (line 8)
+    lines.insert(7, row(5, 5, bump=1.0))  # seq 5 again with other content -> conflict
+    p = make_log(tmp_path / "a.csv", lines)
+    lg = read_log(p, options=OPT)
+    r = lg.report
+    assert r.duplicates == 1
+    assert r.conflicts == 1
+    assert r.conflict_lines == (3 + 7 + 1,)  # 2 metadata lines + header, then 1-based position
+    assert r.kept == 10 and r.missing_samples == 0
+    # the first copy is kept
+    np.testing.assert_allclose(lg.segments[0].signals["u1"][5], round(np.sin(0.5), 6))
+    check_accounting(r)
+
+
+def test_corrupt_lines_have_line_numbers_and_reasons(tmp_path):
+    lines = [row(k, k) for k in range(12)]
+    lines[2] = "2,0.01,1.0,1.0,0.1"  # wrong field count (line 6)
+    lines[4] = "4,0.02,abc,1,1,1,1,1"  # unparsable
+    lines[6] = "6,0.03,1,1,1,\x07\x1b1,1,1"  # stray bytes
+    lines[8] = "8,0.04,1,1,nan,1,1,1"  # NaN
+    lines[10] = "10,0.05,1,1,1,inf,1,1"  # Inf
+    r = read_log(make_log(tmp_path / "a.csv", lines), options=OPT).report
+    got = {c.line: c.reason for c in r.corrupt_lines}
+    assert set(got) == {6, 8, 10, 12, 14}
+    assert "field count" in got[6]
+    assert "unparsable" in got[8]
+    assert "stray bytes" in got[10]
+    assert "non-finite" in got[12] and "non-finite" in got[14]
+    assert r.kept == 7 and r.missing_samples == 5 and len(r.segments) == 6
+    check_accounting(r)
+
+
+def test_out_of_order_packet_is_put_in_place(tmp_path):
+    lines = [row(k, k) for k in range(10)]
+    lines[4], lines[5] = lines[5], lines[4]
+    lg = read_log(make_log(tmp_path / "a.csv", lines), options=OPT)
+    assert lg.report.reordered == 1 and lg.report.missing_samples == 0
+    np.testing.assert_allclose(lg.segments[0].signals["theta1_dot"], 0.01 * np.arange(10), atol=1e-9)
+
+
+def test_short_segments_are_reported_and_not_used(tmp_path):
+    ks = list(range(0, 100)) + list(range(110, 130)) + list(range(140, 400))
+    lg = read_log(make_log(tmp_path / "a.csv", [row(k, k) for k in ks]), options=ReadOptions(min_segment_s=0.25))
+    used = [s.used for s in lg.report.segments]
+    assert used == [True, False, True]  # 20 samples = 0.1 s < 0.25 s
+    assert lg.report.used_samples == 100 + 260
+    ds = read_logs([lg.path], options=ReadOptions(min_segment_s=0.25))
+    assert ds.select(inputs="u", outputs="phi_dot").n_samples == (100, 260)
+
+
+def test_fill_gaps_linear_is_explicit_and_counted(tmp_path):
+    ks = [0, 1, 2, 4, 5, 6, 10, 11]  # gap of 1 (filled), gap of 3 (too long for max_fill=2)
+    p = make_log(tmp_path / "a.csv", [row(k, k) for k in ks])
+    r0 = read_log(p, options=OPT).report
+    assert r0.filled_samples == 0 and len(r0.segments) == 3
+    lg = read_log(p, options=ReadOptions(min_segment_s=0, fill_gaps="linear", max_fill=2))
+    r = lg.report
+    assert r.filled_samples == 1 and r.missing_samples == 4
+    assert [(s.start, s.length) for s in r.segments] == [(0, 7), (10, 2)]
+    th = lg.segments[0].signals["theta1_dot"]
+    np.testing.assert_allclose(th, 0.01 * np.arange(7), atol=1e-9)  # the filled sample is interpolated
+    check_accounting(r)
+
+
+def test_derived_signals(tmp_path):
+    lg = read_log(make_log(tmp_path / "a.csv", [row(k, k) for k in range(50)]), options=OPT)
+    s = lg.segments[0].signals
+    np.testing.assert_allclose(s["u"], 0.5 * (s["u1"] + s["u2"]))
+    np.testing.assert_allclose(s["theta_dot"], 0.015 * np.arange(50), atol=1e-9)
+    # theta[k] = Ts * sum_{j<k} theta_dot[j] = Ts * 0.015 * k(k-1)/2
+    k = np.arange(50)
+    np.testing.assert_allclose(s["theta"], 0.005 * 0.015 * k * (k - 1) / 2, atol=1e-9)
+
+
+def test_metadata_and_extra_columns_are_kept(tmp_path):
+    header = "seq,t,u1,u2,theta1_dot,theta2_dot,phi_dot,psi_dot,battery"
+    lines = [row(k, k) + ",11.1" for k in range(10)]
+    lg = read_log(make_log(tmp_path / "a.csv", lines, header=header, extra_meta=[("robot", "nxt")]), options=OPT)
+    assert lg.metadata["robot"] == "nxt"
+    np.testing.assert_allclose(lg.segments[0].signals["battery"], 11.1)
+
+
+def test_latin1_file_is_read(tmp_path):
+    lines = [row(k, k) for k in range(10)]
+    p = make_log(tmp_path / "a.csv", lines, extra_meta=[("operator", "Jos\u00e9 M\u00fcller")], encoding="latin-1")
+    lg = read_log(p, options=OPT)
+    assert lg.report.encoding == "latin-1"
+    assert lg.metadata["operator"] == "Jos\u00e9 M\u00fcller"
+
+
+def test_Ts_from_time_column(tmp_path):
+    lg = read_log(make_log(tmp_path / "a.csv", [row(k, k) for k in range(30)], Ts=None), options=OPT)
+    assert lg.report.sampling["Ts_in"] == pytest.approx(0.005)
+    assert lg.report.resampling is None
+
+
+def test_time_column_disagreeing_with_Ts_warns(tmp_path):
+    lines = [row(k, k, Ts=0.01) for k in range(30)]
+    r = read_log(make_log(tmp_path / "a.csv", lines), options=OPT).report
+    assert r.sampling["ok"] is False and r.warnings
+
+
+def test_canonical_log_at_1kHz_is_resampled(tmp_path):
+    n = 5000
+    k = np.arange(n)
+    f = 2.0
+    lines = [f"{j % 65536},{j * 0.001:.6f},{np.sin(2 * np.pi * f * j * 0.001):.6f},0,0,0,0,0" for j in k]
+    lg = read_log(make_log(tmp_path / "a.csv", lines, Ts="0.001"), options=OPT)
+    s = lg.segments[0].signals["u1"]
+    assert len(s) == n // 5
+    t = np.arange(len(s)) * 0.005
+    # away from the ends the resampled sine matches the analytic one (the FIR's passband error)
+    np.testing.assert_allclose(s[50:-50], np.sin(2 * np.pi * f * t)[50:-50], atol=2e-3)
+    assert "resample_poly(up=1, down=5)" in lg.report.resampling
+
+
+def test_options_are_checked():
+    with pytest.raises(OptionError, match="fill_gaps must be one of 'none', 'linear'"):
+        ReadOptions(fill_gaps="spline")
+
+
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        (b"", "empty"),
+        (b"# Ts: 0.005\n# experiment: balance\n", "no header"),
+        (bytes(range(256)) * 20, "binary"),
+        (b"# Ts: 0.005\n# experiment: balance\n1,2,3\n", "header row of column names"),
+        (b"# Ts: 0.005\n# experiment: balance\nseq,u1,u2,theta1_dot,theta2_dot,phi_dot\n1,1,1,1,1,1\n",
+         "required column.*psi_dot"),
+        (b"# experiment: balance\nseq,u1,u2,theta1_dot,theta2_dot,phi_dot,psi_dot\n1,1,1,1,1,1,1\n", "no Ts"),
+        (b"# Ts: 0.005\nseq,u1,u2,theta1_dot,theta2_dot,phi_dot,psi_dot\n1,1,1,1,1,1,1\n", "experiment"),
+        (b"# Ts: 0.005\n# experiment: balance\nseq,u1,u2,theta1_dot,theta2_dot,phi_dot,psi_dot\n1,a,1\n2,nan,1,1,1,1,1\n",
+         "every data row is corrupt"),
+    ],
+)
+def test_bad_files_raise_with_the_file_name(tmp_path, content, match):
+    p = tmp_path / "bad.csv"
+    p.write_bytes(content)
+    with pytest.raises(LogFormatError, match=match) as ei:
+        read_log(p)
+    assert str(p) in str(ei.value)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(LogFormatError, match="no such file"):
+        read_log(tmp_path / "nope.csv")
+
+
+def test_required_column_error_names_line_and_column(tmp_path):
+    p = tmp_path / "a.csv"
+    p.write_text("# Ts: 0.005\n# experiment: yaw\nseq,u1,u2,theta1_dot,theta2_dot,psi_dot\n1,1,1,1,1,1\n")
+    with pytest.raises(LogFormatError) as ei:
+        read_log(p)
+    assert ei.value.line == 3 and ei.value.column == "phi_dot"

@@ -1,0 +1,136 @@
+"""Foreign logs through TOML schemas: mapping, units, windows, jitter, and the real Mini Segway logs."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sysid import ReadOptions, SchemaError, load_schema, read_log, read_logs
+from conftest import real_log
+
+SCHEMAS = Path(__file__).resolve().parents[1] / "data" / "schemas"
+
+SCHEMA = """
+[schema]
+name = "test"
+[time]
+column = "time_ms"
+scale = 0.001
+[metadata]
+experiment = "yaw"
+[signals.u1]
+column = "vl"
+unit = "V"
+[signals.u2]
+column = "vr"
+unit = "V"
+[signals.theta1_dot]
+column = "wl_rps"
+scale = 6.283185307179586
+[signals.theta2_dot]
+column = "wr_rps"
+scale = 6.283185307179586
+[signals.phi_dot]
+column = "gx_dps"
+scale = 0.017453292519943295
+sign = -1
+[signals.psi_dot]
+column = "gz"
+offset = 0.5
+"""
+
+
+def write_foreign(path, t_ms, f=1.0):
+    t = t_ms / 1000
+    with open(path, "w") as fh:
+        fh.write("time_ms,vl,vr,wl_rps,wr_rps,gx_dps,gz,note\n")
+        for ti, tm in zip(t, t_ms):
+            s = np.sin(2 * np.pi * f * ti)
+            fh.write(f"{tm:.4f},{s:.6f},{-s:.6f},{s:.6f},1.0,{90 * s:.6f},-0.5,7\n")
+    return path
+
+
+def test_schema_maps_scales_flips_and_resamples_jitter(tmp_path):
+    rng = np.random.default_rng(0)
+    dt = 1.0 + rng.uniform(-0.05, 0.05, 4000)  # 1 kHz with +-50 us jitter
+    t_ms = np.concatenate(([0.0], np.cumsum(dt[:-1])))
+    (tmp_path / "s.toml").write_text(SCHEMA)
+    lg = read_log(write_foreign(tmp_path / "log.csv", t_ms), schema=tmp_path / "s.toml",
+                  options=ReadOptions(min_segment_s=0))
+    assert lg.experiment == "yaw"
+    assert lg.units["u1"] == "V" and lg.units["theta1_dot"] == "rad/s"
+    sig = lg.segments[0].signals
+    t = np.arange(len(sig["u1"])) * 0.005
+    ref = np.sin(2 * np.pi * t)
+    inner = slice(40, -40)
+    np.testing.assert_allclose(sig["u1"][inner], ref[inner], atol=3e-3)
+    np.testing.assert_allclose(sig["theta1_dot"][inner], 2 * np.pi * ref[inner], atol=2e-2)
+    np.testing.assert_allclose(sig["phi_dot"][inner], -np.pi / 2 * ref[inner], atol=1e-2)  # sign flip, deg->rad
+    np.testing.assert_allclose(sig["psi_dot"], 0.0, atol=1e-9)  # offset
+    np.testing.assert_allclose(sig["note"], 7.0)  # extra column kept
+    assert "linear interpolation" in lg.report.resampling and "down=5" in lg.report.resampling
+
+
+def test_time_gap_splits_a_foreign_log(tmp_path):
+    t_ms = np.concatenate((np.arange(0, 2000.0), np.arange(2100.0, 4000.0)))  # 1999 -> 2100: 100 missing
+    (tmp_path / "s.toml").write_text(SCHEMA)
+    r = read_log(write_foreign(tmp_path / "log.csv", t_ms), schema=tmp_path / "s.toml",
+                 options=ReadOptions(min_segment_s=0)).report
+    assert len(r.segments) == 2 and r.missing_samples == 100
+    assert r.segments[1].t_start == pytest.approx(2.1)
+
+
+def test_windows_count_rows_outside(tmp_path):
+    (tmp_path / "s.toml").write_text(SCHEMA + "\n[[windows]]\nstart = 1.0\nend = 2.0\n")
+    r = read_log(write_foreign(tmp_path / "log.csv", np.arange(0, 4000.0)), schema=tmp_path / "s.toml").report
+    assert r.kept == 1001 and r.outside_window == 2999
+    assert r.rows == r.kept + r.outside_window
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda s: s.replace('[signals.psi_dot]\ncolumn = "gz"\noffset = 0.5\n', ""), "not mapped: psi_dot"),
+        (lambda s: s.replace('scale = 0.001', 'scael = 0.001'), "unknown key.*scael"),
+        (lambda s: s.replace('sign = -1', 'sign = 2'), "sign must be 1 or -1"),
+        (lambda s: s.replace('experiment = "yaw"', 'experiment = "drive"'), "experiment must be one of"),
+        (lambda s: s.replace('column = "time_ms"', ''), "exactly one of"),
+        (lambda s: s + "\n[signals.foo]\ncolumn='x'\n", "unknown signal"),
+        (lambda s: s.replace("[time]", "[time"), "not valid TOML"),
+    ],
+)
+def test_bad_schemas(tmp_path, edit, match):
+    p = tmp_path / "s.toml"
+    p.write_text(edit(SCHEMA))
+    with pytest.raises(SchemaError, match=match):
+        load_schema(p)
+
+
+def test_schema_column_missing_in_log(tmp_path):
+    (tmp_path / "s.toml").write_text(SCHEMA.replace('column = "gz"', 'column = "gyro_z"'))
+    write_foreign(tmp_path / "log.csv", np.arange(100.0))
+    with pytest.raises(ValueError, match="required column.*gyro_z"):
+        read_log(tmp_path / "log.csv", schema=tmp_path / "s.toml")
+
+
+def test_real_balance_log_LOG278():
+    p = real_log("LOG278.csv")
+    ds = read_logs([p], schema=SCHEMAS / "minisegway_balance.toml")
+    r = ds.report.files[0]
+    assert r.rows == 20203 and r.corrupt == 0 and r.duplicates == 0
+    assert r.rows == r.kept + r.outside_window
+    assert ds.experiments() == ("balance",)
+    d = ds.select(inputs="u", outputs="phi_dot", experiment="balance")
+    assert d.n_experiments == 1 and abs(d.N - 5.5 / 0.005) <= 2
+    assert d.input_units == ("V",)
+
+
+def test_real_drive_log_LOG028():
+    p = real_log("LOG028.csv")
+    ds = read_logs([p], schema=SCHEMAS / "minisegway_drive.toml")
+    assert ds.experiments() == ("yaw",)
+    seg = ds.segments("yaw")[0]
+    # kinematics of the drive: psi_dot ~ (r/b)(theta2_dot - theta1_dot) (r = 0.0415 m, b = 0.174 m)
+    kin = 0.0415 / 0.174 * (seg.signals["theta2_dot"] - seg.signals["theta1_dot"])
+    assert np.corrcoef(kin, seg.signals["psi_dot"])[0, 1] > 0.95
+    assert len(seg) == pytest.approx(15.6 / 0.005, abs=2)
