@@ -52,6 +52,31 @@ def _cmd_identify(args, out):
     return 0
 
 
+def _cmd_simulate(args, out):
+    from pathlib import Path
+
+    from .sim import SAMPLE_FAULTS, ExperimentConfig, simulate
+    from .sim.link import NO_FAULTS
+
+    config = ExperimentConfig(
+        experiment=args.experiment, seconds=args.seconds, robot=args.robot, excitation=args.excitation,
+        amplitude=args.amplitude, band=tuple(args.band), link=SAMPLE_FAULTS if args.faults else NO_FAULTS,
+    )
+    result = simulate(config, seed=args.seed)
+    text = "\n".join(result.header_lines() + result.lines) + "\n"
+    name = f"{args.robot}_{args.experiment}_seed{args.seed}.csv"
+    path = write_results(args.out, {name: text})[0]
+    t = result.truth
+    print(
+        f"wrote {path}: {len(result.t)} samples ({args.seconds:g} s) of a {args.experiment} experiment on "
+        f"{args.robot}; link: {t.n_lines} lines, {t.missing_samples} lost, {t.duplicates} duplicated, "
+        f"{len(t.conflict_lines)} conflicting, {len(t.corrupt_lines)} corrupt, {t.reordered} out of order; "
+        f"max |tilt| {abs(result.states[:, 1]).max():.3f} rad",
+        file=out,
+    )
+    return 0
+
+
 def _identify_parser(p):
     _add_ingest_args(p)
     p.add_argument("--out", default="sysid-out", metavar="DIR", help="output folder (default sysid-out)")
@@ -67,6 +92,18 @@ def build_parser():
     _add_ingest_args(p)
     p.add_argument("--out", metavar="DIR", help="also write DIR/ingest.json")
     p.set_defaults(func=_cmd_inspect)
+    p = sub.add_parser("simulate", help="write closed-loop logs of the simulated robot (the digital twin)")
+    p.add_argument("--experiment", choices=("balance", "yaw"), default="balance")
+    p.add_argument("--seconds", type=float, default=60.0)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--robot", choices=("nxtway_gs", "mini_segway"), default="nxtway_gs")
+    p.add_argument("--faults", action="store_true", help="Bluetooth link faults as in the sample logs")
+    p.add_argument("--excitation", choices=("prbs", "multisine", "none"), default="prbs")
+    p.add_argument("--amplitude", type=float, default=6.0, help="excitation amplitude, duty (default 6)")
+    p.add_argument("--band", type=float, nargs=2, default=(0.0, 0.25), metavar=("LOW", "HIGH"),
+                   help="excitation band as fractions of Nyquist (default 0 0.25)")
+    p.add_argument("--out", default=".", metavar="DIR", help="output folder (default .)")
+    p.set_defaults(func=_cmd_simulate)
     return parser
 
 

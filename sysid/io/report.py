@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 from .parse import CorruptLine
@@ -165,7 +166,7 @@ class IngestReport:
         head = ("file", "exp", "rows", "kept", "missing", "dup", "confl", "corrupt", "segments", "used s")
         body = []
         for f in self.files:
-            name = f.path if len(f.path) <= 28 else "..." + f.path[-25:]
+            name = f.path if len(f.path) <= 32 else os.path.basename(f.path)
             segs = f"{len(f.segments)}" + (f" ({f.unused_segments} short)" if f.unused_segments else "")
             body.append(
                 (
