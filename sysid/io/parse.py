@@ -7,12 +7,13 @@ a :class:`CorruptLine` with the reason.
 
 from __future__ import annotations
 
-import math
+import io
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from ..errors import LogFormatError
 
@@ -96,6 +97,23 @@ def _decode(path, raw):
         return raw.decode("utf-8"), "utf-8"
     except UnicodeDecodeError:
         return raw.decode("latin-1"), "latin-1"
+
+
+def _to_numbers(lines, ncol):
+    """Parse pre-screened lines (digits, signs, dots, exponents; right field count) in one C pass.
+
+    Returns the (n, ncol) values and a mask of rows with an unparsable field.
+    """
+    if not lines:
+        return np.empty((0, ncol)), np.zeros(0, dtype=bool)
+    frame = pd.read_csv(io.StringIO("\n".join(lines)), header=None, names=range(ncol), skip_blank_lines=False,
+                        skipinitialspace=True, engine="c", na_filter=True, keep_default_na=False, na_values=[""])
+    if len(frame) != len(lines):  # defensive: never silently lose a line
+        raise RuntimeError(f"CSV engine returned {len(frame)} rows for {len(lines)} lines")
+    cols = [pd.to_numeric(frame[c], errors="coerce").to_numpy(dtype=float) for c in frame.columns]
+    values = np.column_stack(cols)
+    bad = ~np.isfinite(values).all(axis=1)
+    return values, bad
 
 
 def parse_csv(path, *, required=()):
@@ -194,20 +212,17 @@ def parse_csv(path, *, required=()):
                 reason = f"unparsable number (character {odd!r})"
             corrupt.append(CorruptLine(lineno, reason))
             continue
-        fields = line.split(",")
-        if len(fields) != ncol:
-            corrupt.append(CorruptLine(lineno, f"wrong field count: expected {ncol}, got {len(fields)}"))
+        if line.count(",") != ncol - 1:
+            corrupt.append(CorruptLine(lineno, f"wrong field count: expected {ncol}, got {line.count(',') + 1}"))
             continue
-        try:
-            row = [float(f) for f in fields]
-        except ValueError:
-            corrupt.append(CorruptLine(lineno, "unparsable number"))
-            continue
-        if not all(math.isfinite(v) for v in row):
-            corrupt.append(CorruptLine(lineno, "non-finite value (NaN or Inf)"))
-            continue
-        rows.append(row)
+        rows.append(line)
         numbers.append(lineno)
+    values, bad = _to_numbers(rows, ncol)
+    if bad.any():
+        corrupt += [CorruptLine(int(n), "unparsable number") for n in np.asarray(numbers)[bad]]
+        values = values[~bad]
+        numbers = list(np.asarray(numbers)[~bad])
+        rows = [None] * len(numbers)
     if not rows:
         if corrupt:
             raise LogFormatError(
@@ -220,8 +235,8 @@ def parse_csv(path, *, required=()):
         metadata=metadata,
         columns=columns,
         header_line=header_idx + 1,
-        values=np.asarray(rows, dtype=float),
+        values=values,
         line_numbers=np.asarray(numbers, dtype=np.int64),
-        corrupt=tuple(corrupt),
+        corrupt=tuple(sorted(corrupt, key=lambda c: c.line)),
         n_data_lines=len(body),
     )
