@@ -1,0 +1,309 @@
+"""Prediction-error estimation of ARX, ARMAX, OE and BJ models: the public estimators."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..data import IOData
+from ..errors import DataError, InputError
+from ..models.polynomial import PolynomialModel, check_siso
+from . import engine
+from .init import initial_theta
+from .threads import single_blas_thread
+from .spec import PEMOptions, PolySpec
+
+__all__ = ["PEMResult", "pem", "arx", "armax", "oe", "bj", "check_data"]
+
+
+def _fit_percent(y, yhat):
+    den = np.linalg.norm(y - y.mean())
+    return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den)) if den > 0 else float("nan")
+
+
+def check_data(data, n_params, max_lag, *, pe_order, what):
+    """Reject data that cannot support a model: constant signals, too short, not persistently exciting.
+
+    Raises
+    ------
+    DataError
+    """
+    if not isinstance(data, IOData):
+        raise DataError(f"{what}: data must be sysid.IOData (or Dataset.select(...)), got {type(data).__name__}")
+    usable = [i for i, n in enumerate(data.n_samples) if n > max_lag]
+    if not usable:
+        raise DataError(f"{what}: every experiment is shorter than the {max_lag + 1} samples the orders need")
+    n_eff = sum(data.n_samples[i] - max_lag for i in usable)
+    if n_eff <= n_params:
+        raise DataError(
+            f"{what}: orders too large for the data: {n_params} parameters but only {n_eff} usable samples"
+        )
+    Y = np.concatenate([data.outputs[i] for i in usable])
+    U = np.concatenate([data.inputs[i] for i in usable])
+    for arr, names in ((Y, data.output_names), (U, data.input_names)):
+        for j, name in enumerate(names):
+            if np.ptp(arr[:, j]) == 0:
+                raise DataError(f"{what}: signal {name!r} is constant ({arr[0, j]:g}): nothing to identify")
+    for j, name in enumerate(data.input_names):
+        if pe_order > 0:
+            u = np.concatenate([data.inputs[i][:, j] - data.inputs[i][:, j].mean() for i in usable])
+            n = len(u)
+            k = min(pe_order, n // 2)
+            H = np.column_stack([u[k - l : n - l] for l in range(k)])
+            s = np.linalg.svd(H / np.sqrt(n), compute_uv=False)
+            if s[-1] <= 1e-8 * s[0]:
+                raise DataError(
+                    f"{what}: input {name!r} is not persistently exciting of order {pe_order} "
+                    f"(its {k}x{k} covariance matrix is singular)"
+                )
+    return usable
+
+
+@dataclass(frozen=True)
+class PEMResult:
+    """Result of a prediction-error fit (immutable).
+
+    Attributes
+    ----------
+    model : PolynomialModel
+        With ``cov`` and ``noise_variance``.
+    spec : PolySpec
+    loss : float
+        ``V = (1/N) sum eps^2`` at the estimate.
+    n_samples : int
+    fpe, aic, bic : float
+        MATLAB's definitions: ``FPE = V (1 + p/N)/(1 - p/N)``,
+        ``AIC = N log V + 2p + N (log 2 pi + 1)``, ``BIC = N log V + p log N + N (log 2 pi + 1)``.
+    fit_prediction : float
+        Fit % (NRMSE) of the one-step prediction on the estimation data.
+    fit_simulation : float or None
+        Fit % of the simulation; None when the model is unstable.
+    iterations : int
+    termination : str
+    singular_values : ndarray
+        Of the column-scaled Jacobian at the estimate.
+    unidentifiable : tuple of dict
+        Directions not identifiable from the data (name -> weight).
+    options : PEMOptions
+    """
+
+    model: PolynomialModel
+    spec: PolySpec
+    loss: float
+    n_samples: int
+    fpe: float
+    aic: float
+    bic: float
+    fit_prediction: float
+    fit_simulation: float | None
+    iterations: int
+    termination: str
+    singular_values: np.ndarray
+    unidentifiable: tuple
+    options: PEMOptions
+
+    A = property(lambda self: self.model.A)
+    B = property(lambda self: self.model.B)
+    C = property(lambda self: self.model.C)
+    D = property(lambda self: self.model.D)
+    F = property(lambda self: self.model.F)
+    cov = property(lambda self: self.model.cov)
+    std = property(lambda self: self.model.std)
+    parameters = property(lambda self: self.model.parameters)
+    noise_variance = property(lambda self: self.model.noise_variance)
+
+    @property
+    def condition_number(self):
+        s = self.singular_values
+        return float(s[0] / s[-1]) if len(s) and s[-1] > 0 else float("inf")
+
+    def summary(self):
+        """A readable multi-line summary (parameters with standard errors, criteria, search)."""
+        m, sp = self.model, self.spec
+        o = m.orders
+        head = f"{sp.structure.upper()} model {m.input_name} -> {m.output_name}, Ts = {m.Ts:g} s"
+        ords = ", ".join(f"{k}={o[k]}" for k in ("na", "nb", "nc", "nd", "nf", "nk")
+                         if o[k] or k in ("nb", "nk"))
+        lines = [head, f"orders: {ords}; {len(m.parameter_names)} parameters, N = {self.n_samples}", ""]
+        lines.append(f"{'param':>7} {'estimate':>13} {'std':>11}")
+        for name, val, sd in zip(m.parameter_names, m.parameters, m.std):
+            lines.append(f"{name:>7} {val:>13.6g} {sd:>11.3g}")
+        sim = "n/a (unstable model)" if self.fit_simulation is None else f"{self.fit_simulation:.2f} %"
+        lines += [
+            "",
+            f"noise variance {m.noise_variance:.6g}, loss V {self.loss:.6g}, FPE {self.fpe:.6g}",
+            f"AIC {self.aic:.6g}, BIC {self.bic:.6g}",
+            f"fit: 1-step prediction {self.fit_prediction:.2f} %, simulation {sim}",
+            f"search: {self.iterations} iterations, {self.termination}; "
+            f"condition number of the scaled Jacobian {self.condition_number:.3g}",
+            f"poles |z|max {np.abs(m.poles()).max() if len(m.poles()) else 0:.4f}"
+            + (" (unstable G)" if not m.is_stable() else ""),
+        ]
+        for d in self.unidentifiable:
+            lines.append("not identifiable from these data: direction " +
+                         ", ".join(f"{k} {v:+.2f}" for k, v in d.items() if abs(v) > 0.1))
+        return "\n".join(lines)
+
+    def to_dict(self):
+        d = self.model.to_dict()
+        d.update(
+            fit_percent=self.fit_prediction,
+            fit_simulation_percent=self.fit_simulation,
+            loss=self.loss, fpe=self.fpe, aic=self.aic, bic=self.bic, n_samples=self.n_samples,
+            iterations=self.iterations, termination=self.termination,
+            condition_number=self.condition_number,
+            initial=self.options.initial, focus=self.options.focus,
+        )
+        return d
+
+
+def _segments(data, usable):
+    return [(data.outputs[i][:, 0], data.inputs[i][:, 0]) for i in usable]
+
+
+def _search_simulation_focus(spec, segments, theta0, options):
+    """Fit G by output error, then the noise model with G fixed."""
+    sl = spec.slices()
+    if spec.structure in ("arx", "armax"):
+        oe_spec = PolySpec("oe", nb=spec.nb, nf=spec.na, nk=spec.nk)
+        A0, B0, *_ = spec.unpack(theta0)
+        if np.any(np.abs(np.roots(A0)) >= 1) if len(A0) > 1 else False:
+            raise InputError("focus='simulation' needs a stable plant: the initial A is unstable "
+                             "(a balancing robot's tilt model); use focus='prediction'")
+        r = engine.levenberg_marquardt(oe_spec, oe_spec.pack([1.0], B0, [1.0], [1.0], A0), segments,
+                                       max_iter=options.max_iter, tol=options.tol, initial=options.initial)
+        _, B, _, _, F = oe_spec.unpack(r.theta)
+        theta = theta0.copy()
+        theta[sl["a"]] = F[1:]
+        theta[sl["b"]] = B[spec.nk:]
+        G_free = np.zeros(spec.n_params, bool)
+        G_free[sl["a"]] = G_free[sl["b"]] = True
+    else:
+        oe_spec = PolySpec("oe", nb=spec.nb, nf=spec.nf, nk=spec.nk)
+        _, B0, _, _, F0 = spec.unpack(theta0)
+        r = engine.levenberg_marquardt(oe_spec, oe_spec.pack([1.0], B0, [1.0], [1.0], F0), segments,
+                                       max_iter=options.max_iter, tol=options.tol, initial=options.initial)
+        _, B, _, _, F = oe_spec.unpack(r.theta)
+        theta = theta0.copy()
+        theta[sl["b"]] = B[spec.nk:]
+        theta[sl["f"]] = F[1:]
+        G_free = np.zeros(spec.n_params, bool)
+        G_free[sl["b"]] = G_free[sl["f"]] = True
+    noise_free = ~G_free
+    if noise_free.any():
+        r2 = engine.levenberg_marquardt(spec, theta, segments, max_iter=options.max_iter, tol=options.tol,
+                                        initial=options.initial, free=noise_free, display=options.display)
+        return engine.SearchResult(r2.theta, r2.evaluation, r.iterations + r2.iterations,
+                                   r2.termination, r.history + r2.history)
+    return engine.SearchResult(theta, r.evaluation, r.iterations, r.termination, r.history)
+
+
+def pem(data, spec, *, options=None, theta0=None):
+    """Prediction-error estimate of a polynomial model.
+
+    Parameters
+    ----------
+    data : IOData
+        One input, one output; every experiment (segment) keeps its own
+        initial conditions.
+    spec : PolySpec
+    options : PEMOptions, optional
+    theta0 : ndarray, optional
+        Starting parameters (default: from the data, see :mod:`sysid.estimate.init`).
+
+    Returns
+    -------
+    PEMResult
+    """
+    options = options or PEMOptions()
+    what = f"{spec.structure.upper()} fit"
+    check_siso(data, what)
+    pe_order = spec.nb + max(spec.na, spec.nf)
+    usable = check_data(data, spec.n_params, spec.max_lag, pe_order=pe_order, what=what)
+    segments = _segments(data, usable)
+    if theta0 is None:
+        with single_blas_thread(sum(len(y) for y, _ in segments)):
+            theta0 = initial_theta(spec, segments, data.Ts)
+    else:
+        theta0 = np.asarray(theta0, float)
+        if theta0.shape != (spec.n_params,):
+            raise InputError(f"theta0 must have shape ({spec.n_params},), got {theta0.shape}")
+    with single_blas_thread(sum(len(y) for y, _ in segments)):
+        if options.focus == "simulation":
+            search = _search_simulation_focus(spec, segments, theta0, options)
+        else:
+            search = engine.levenberg_marquardt(spec, theta0, segments, max_iter=options.max_iter, tol=options.tol,
+                                                initial=options.initial, display=options.display)
+        theta = search.theta
+        ev = engine.evaluate(spec, theta, segments, initial=options.initial)
+        N = len(ev.eps)
+        p = spec.n_params
+        dof = max(N - p - ev.n_ic, 1)
+        lam = ev.V / dof
+        cov, s, dirs = engine.covariance(ev.J, lam)
+    A, B, C, D, F = spec.unpack(theta)
+    names = spec.names()
+    model = PolynomialModel(A=A, B=B, C=C, D=D, F=F, Ts=data.Ts, noise_variance=lam, structure=spec.structure,
+                            parameter_names=names, cov=cov, input_name=data.input_names[0],
+                            output_name=data.output_names[0])
+    V = ev.V / N
+    log2pi = np.log(2 * np.pi) + 1
+    y_all = np.concatenate([y for y, _ in segments])
+    fit_pred = _fit_percent(y_all, y_all - ev.eps)
+    fit_sim = None
+    if model.is_stable():
+        ysim = np.concatenate([model.simulate(u) for _, u in segments])
+        fit_sim = _fit_percent(y_all, ysim)
+    unident = tuple({n: float(w) for n, w in zip(names, d)} for d in dirs)
+    return PEMResult(
+        model=model, spec=spec, loss=V, n_samples=N,
+        fpe=V * (1 + p / N) / (1 - p / N), aic=N * np.log(V) + 2 * p + N * log2pi,
+        bic=N * np.log(V) + p * np.log(N) + N * log2pi,
+        fit_prediction=fit_pred, fit_simulation=fit_sim, iterations=search.iterations,
+        termination=search.termination, singular_values=s, unidentifiable=unident, options=options,
+    )
+
+
+def _opts(options, max_iter, tol, initial, focus, display):
+    if options is not None:
+        return options
+    return PEMOptions(max_iter=max_iter, tol=tol, initial=initial, focus=focus, display=display)
+
+
+_SEARCH_DOC = """
+    Keyword options (or ``options=PEMOptions(...)``, which then wins): ``max_iter``,
+    ``tol``, ``initial`` ("zero" | "estimate"), ``focus`` ("prediction" | "simulation"),
+    ``display`` (callable); see :class:`~sysid.estimate.spec.PEMOptions`.
+    Returns a :class:`PEMResult`.
+"""
+
+
+def arx(data, *, na, nb, nk=1, options=None, max_iter=50, tol=1e-8, initial="estimate", focus="prediction",
+        display=None):
+    return pem(data, PolySpec("arx", na=na, nb=nb, nk=nk),
+               options=_opts(options, max_iter, tol, initial, focus, display))
+
+
+def armax(data, *, na, nb, nc, nk=1, options=None, max_iter=50, tol=1e-8, initial="estimate", focus="prediction",
+          display=None):
+    return pem(data, PolySpec("armax", na=na, nb=nb, nc=nc, nk=nk),
+               options=_opts(options, max_iter, tol, initial, focus, display))
+
+
+def oe(data, *, nb, nf, nk=1, options=None, max_iter=50, tol=1e-8, initial="estimate", focus="prediction",
+       display=None):
+    return pem(data, PolySpec("oe", nb=nb, nf=nf, nk=nk),
+               options=_opts(options, max_iter, tol, initial, focus, display))
+
+
+def bj(data, *, nb, nc, nd, nf, nk=1, options=None, max_iter=50, tol=1e-8, initial="estimate", focus="prediction",
+       display=None):
+    return pem(data, PolySpec("bj", nb=nb, nc=nc, nd=nd, nf=nf, nk=nk),
+               options=_opts(options, max_iter, tol, initial, focus, display))
+
+
+arx.__doc__ = "ARX model ``A y = B u + e`` (least-squares start, then the PEM search).\n" + _SEARCH_DOC
+armax.__doc__ = "ARMAX model ``A y = B u + C e`` by prediction-error minimisation.\n" + _SEARCH_DOC
+oe.__doc__ = "Output-error model ``y = B/F u + e`` by prediction-error minimisation.\n" + _SEARCH_DOC
+bj.__doc__ = "Box-Jenkins model ``y = B/F u + C/D e`` by prediction-error minimisation.\n" + _SEARCH_DOC

@@ -1,0 +1,142 @@
+"""Model structure specifications and estimation options, validated once."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..errors import OptionError, check_choice
+
+__all__ = ["PolySpec", "PEMOptions", "INITIAL", "FOCUS"]
+
+INITIAL = ("zero", "estimate")
+FOCUS = ("prediction", "simulation")
+
+
+def _order(name, value, minimum=0):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise OptionError(f"order {name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise OptionError(f"order {name} must be >= {minimum}, got {value}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class PolySpec:
+    """Orders of a polynomial model structure (idpoly convention).
+
+    Parameters
+    ----------
+    structure : {"arx", "armax", "oe", "bj"}
+    na, nb, nc, nd, nf : int
+        Numbers of free coefficients of A, B, C, D, F (0 for polynomials the
+        structure does not have).
+    nk : int
+        Input delay in samples (B has nk leading zeros).
+    """
+
+    structure: str
+    na: int = 0
+    nb: int = 1
+    nc: int = 0
+    nd: int = 0
+    nf: int = 0
+    nk: int = 1
+
+    def __post_init__(self):
+        check_choice("structure", self.structure, ("arx", "armax", "oe", "bj"))
+        for name in ("na", "nb", "nc", "nd", "nf", "nk"):
+            object.__setattr__(self, name, _order(name, getattr(self, name), 1 if name == "nb" else 0))
+        allowed = {"arx": ("na", "nb"), "armax": ("na", "nb", "nc"), "oe": ("nb", "nf"),
+                   "bj": ("nb", "nc", "nd", "nf")}[self.structure]
+        for name in ("na", "nc", "nd", "nf"):
+            if name not in allowed and getattr(self, name) != 0:
+                raise OptionError(f"{self.structure.upper()} has no {name} (got {name}={getattr(self, name)})")
+
+    @property
+    def n_params(self):
+        return self.na + self.nb + self.nc + self.nd + self.nf
+
+    @property
+    def max_lag(self):
+        """Largest lag in the predictor's regressors."""
+        return max(self.na, self.nb + self.nk - 1, self.nc, self.nd, self.nf, 1)
+
+    def names(self):
+        out = [f"a{i}" for i in range(1, self.na + 1)]
+        out += [f"b{i}" for i in range(1, self.nb + 1)]
+        out += [f"c{i}" for i in range(1, self.nc + 1)]
+        out += [f"d{i}" for i in range(1, self.nd + 1)]
+        out += [f"f{i}" for i in range(1, self.nf + 1)]
+        return tuple(out)
+
+    def unpack(self, theta):
+        """Parameter vector -> (A, B, C, D, F)."""
+        theta = np.asarray(theta, float)
+        i = 0
+        parts = []
+        for n in (self.na, self.nb, self.nc, self.nd, self.nf):
+            parts.append(theta[i : i + n])
+            i += n
+        a, b, c, d, f = parts
+        return (np.r_[1.0, a], np.r_[np.zeros(self.nk), b], np.r_[1.0, c], np.r_[1.0, d], np.r_[1.0, f])
+
+    def pack(self, A, B, C, D, F):
+        """(A, B, C, D, F) -> parameter vector."""
+        return np.concatenate((np.asarray(A, float)[1 : self.na + 1], np.asarray(B, float)[self.nk : self.nk + self.nb],
+                               np.asarray(C, float)[1 : self.nc + 1], np.asarray(D, float)[1 : self.nd + 1],
+                               np.asarray(F, float)[1 : self.nf + 1]))
+
+    def slices(self):
+        """dict polynomial letter -> slice of the parameter vector."""
+        out, i = {}, 0
+        for letter, n in zip("abcdf", (self.na, self.nb, self.nc, self.nd, self.nf)):
+            out[letter] = slice(i, i + n)
+            i += n
+        return out
+
+
+@dataclass(frozen=True)
+class PEMOptions:
+    """Options of the prediction-error search (in the spirit of MATLAB's ``armaxOptions``).
+
+    Parameters
+    ----------
+    max_iter : int
+        Maximum Levenberg-Marquardt iterations (default 50).
+    tol : float
+        Stop when the relative decrease of the loss in an iteration is below
+        ``tol`` (default 1e-8).
+    initial : {"zero", "estimate"}
+        Initial conditions of every segment: ``"zero"`` takes pre-sample
+        signals and filter states as zero; ``"estimate"`` removes, in every
+        iteration, the part of the prediction errors that the predictor's
+        unknown initial state could explain (a least-squares estimate per
+        segment, projected out of residuals and Jacobian).
+    focus : {"prediction", "simulation"}
+        ``"prediction"`` minimises one-step prediction errors of the whole
+        model.  ``"simulation"`` first fits ``G`` by the output-error
+        criterion, then the noise model with ``G`` fixed (not possible for an
+        unstable ``G``).
+    display : callable, optional
+        Called with a one-line progress message each iteration (the library
+        never prints).
+    """
+
+    max_iter: int = 50
+    tol: float = 1e-8
+    initial: str = "estimate"
+    focus: str = "prediction"
+    display: Callable | None = None
+
+    def __post_init__(self):
+        check_choice("initial", self.initial, INITIAL)
+        check_choice("focus", self.focus, FOCUS)
+        if not (isinstance(self.max_iter, int) and self.max_iter >= 0):
+            raise OptionError(f"max_iter must be a non-negative integer, got {self.max_iter!r}")
+        if not (isinstance(self.tol, (int, float)) and self.tol >= 0):
+            raise OptionError(f"tol must be a non-negative number, got {self.tol!r}")
+        if self.display is not None and not callable(self.display):
+            raise OptionError("display must be a callable taking one string, or None")
