@@ -28,7 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import linalg, signal
 
-__all__ = ["Evaluation", "evaluate", "levenberg_marquardt", "covariance", "stabilize", "reflect"]
+__all__ = ["Evaluation", "evaluate", "levenberg_marquardt", "poly_search", "covariance", "stabilize", "reflect",
+           "scaled_r_factor"]
 
 
 def reflect(p, *, margin=0.0):
@@ -231,18 +232,33 @@ class SearchResult:
     history: list
 
 
-def levenberg_marquardt(spec, theta0, segments, *, max_iter, tol, initial, free=None, display=None,
-                        project=stabilize):
-    """Minimise the sum of squared prediction errors over the free parameters.
+def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, project=None):
+    """Minimise the sum of squared residuals ``fun(theta).eps`` over the free parameters.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(theta, jacobian=bool) -> Evaluation`` with ``J`` the derivative
+        of ``eps`` with respect to the free parameters.
+    theta0 : ndarray
+    max_iter : int
+    tol : float
+        Relative loss decrease that ends the search.
+    free : ndarray of bool, optional
+        Parameters to adjust (default all).
+    display : callable, optional
+        Receives a progress line per iteration.
+    project : callable, optional
+        ``project(theta) -> theta`` applied after every step (stability).
 
     Returns
     -------
     SearchResult
     """
-    p = spec.n_params
-    free = np.ones(p, bool) if free is None else np.asarray(free, bool)
-    theta = project(spec, np.asarray(theta0, float).copy())
-    ev = evaluate(spec, theta, segments, initial=initial, free=free)
+    project = project or (lambda th: th)
+    free = np.ones(len(theta0), bool) if free is None else np.asarray(free, bool)
+    theta = project(np.asarray(theta0, float).copy())
+    ev = fun(theta, jacobian=True)
     history = [ev.V]
     mu = 1e-6
     termination = "maximum number of iterations reached"
@@ -262,9 +278,14 @@ def levenberg_marquardt(spec, theta0, segments, *, max_iter, tol, initial, free=
                                 check_finite=False, lapack_driver="gelsy")[0] / scale
             cand = theta.copy()
             cand[free] += step
-            cand = project(spec, cand)
-            ev_new = evaluate(spec, cand, segments, jacobian=False, initial=initial, free=free)
-            if np.isfinite(ev_new.V) and ev_new.V < ev.V:
+            cand = project(cand)
+            try:
+                with np.errstate(all="ignore"):
+                    ev_new = fun(cand, jacobian=False)
+                ok = np.isfinite(ev_new.V) and ev_new.V < ev.V
+            except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+                ok = False  # a wild trial step: treat as no decrease
+            if ok:
                 improved = True
                 break
             mu *= 10.0
@@ -273,7 +294,7 @@ def levenberg_marquardt(spec, theta0, segments, *, max_iter, tol, initial, free=
             break
         rel = (ev.V - ev_new.V) / max(ev.V, 1e-300)
         theta = cand
-        ev = evaluate(spec, theta, segments, initial=initial, free=free)
+        ev = fun(theta, jacobian=True)
         history.append(ev.V)
         mu = max(mu / 10.0, 1e-12)
         if display is not None:
@@ -282,6 +303,15 @@ def levenberg_marquardt(spec, theta0, segments, *, max_iter, tol, initial, free=
             termination = f"relative loss decrease {rel:.2g} below tolerance {tol:g}"
             break
     return SearchResult(theta, ev, it, termination, history)
+
+
+def poly_search(spec, theta0, segments, *, max_iter, tol, initial, free=None, display=None):
+    """:func:`levenberg_marquardt` for a polynomial structure, with C, D, F kept stable."""
+    def fun(theta, jacobian=True):
+        return evaluate(spec, theta, segments, jacobian=jacobian, initial=initial, free=free)
+
+    return levenberg_marquardt(fun, theta0, max_iter=max_iter, tol=tol, free=free, display=display,
+                               project=lambda th: stabilize(spec, th))
 
 
 def covariance(J, noise_variance, *, rcond=1e-10):

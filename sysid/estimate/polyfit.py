@@ -171,7 +171,7 @@ def _search_simulation_focus(spec, segments, theta0, options):
         if np.any(np.abs(np.roots(A0)) >= 1) if len(A0) > 1 else False:
             raise InputError("focus='simulation' needs a stable plant: the initial A is unstable "
                              "(a balancing robot's tilt model); use focus='prediction'")
-        r = engine.levenberg_marquardt(oe_spec, oe_spec.pack([1.0], B0, [1.0], [1.0], A0), segments,
+        r = engine.poly_search(oe_spec, oe_spec.pack([1.0], B0, [1.0], [1.0], A0), segments,
                                        max_iter=options.max_iter, tol=options.tol, initial=options.initial)
         _, B, _, _, F = oe_spec.unpack(r.theta)
         theta = theta0.copy()
@@ -182,7 +182,7 @@ def _search_simulation_focus(spec, segments, theta0, options):
     else:
         oe_spec = PolySpec("oe", nb=spec.nb, nf=spec.nf, nk=spec.nk)
         _, B0, _, _, F0 = spec.unpack(theta0)
-        r = engine.levenberg_marquardt(oe_spec, oe_spec.pack([1.0], B0, [1.0], [1.0], F0), segments,
+        r = engine.poly_search(oe_spec, oe_spec.pack([1.0], B0, [1.0], [1.0], F0), segments,
                                        max_iter=options.max_iter, tol=options.tol, initial=options.initial)
         _, B, _, _, F = oe_spec.unpack(r.theta)
         theta = theta0.copy()
@@ -192,7 +192,7 @@ def _search_simulation_focus(spec, segments, theta0, options):
         G_free[sl["b"]] = G_free[sl["f"]] = True
     noise_free = ~G_free
     if noise_free.any():
-        r2 = engine.levenberg_marquardt(spec, theta, segments, max_iter=options.max_iter, tol=options.tol,
+        r2 = engine.poly_search(spec, theta, segments, max_iter=options.max_iter, tol=options.tol,
                                         initial=options.initial, free=noise_free, display=options.display)
         return engine.SearchResult(r2.theta, r2.evaluation, r.iterations + r2.iterations,
                                    r2.termination, r.history + r2.history)
@@ -233,7 +233,7 @@ def pem(data, spec, *, options=None, theta0=None):
         if options.focus == "simulation":
             search = _search_simulation_focus(spec, segments, theta0, options)
         else:
-            search = engine.levenberg_marquardt(spec, theta0, segments, max_iter=options.max_iter, tol=options.tol,
+            search = engine.poly_search(spec, theta0, segments, max_iter=options.max_iter, tol=options.tol,
                                                 initial=options.initial, display=options.display)
         theta = search.theta
         ev = engine.evaluate(spec, theta, segments, initial=options.initial)

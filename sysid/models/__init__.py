@@ -1,5 +1,6 @@
 """Model classes: polynomial (idpoly convention) and first-order continuous process models."""
 
-from .process import first_order_zoh
+from .polynomial import PolynomialModel
+from .process import ProcessModel, first_order_zoh
 
-__all__ = ["first_order_zoh"]
+__all__ = ["PolynomialModel", "ProcessModel", "first_order_zoh"]
