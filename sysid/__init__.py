@@ -2,14 +2,19 @@
 
 The pipeline, one subpackage or module per stage::
 
-    io (logs, schemas, ingest report) -> data (IOData, Dataset) -> ...
+    io (logs, schemas, ingest report) -> data (IOData, Dataset) -> models -> estimate -> validate
+    -> identify (the workbench's identification stage) ...
 
 See ``docs/architecture.md``.
 """
 
 from .data import Dataset, IOData, LogData, Segment
 from .errors import DataError, InputError, LogFormatError, OptionError, SchemaError
+from .estimate import PEMOptions, PEMResult, PolySpec, ProcessResult, armax, arx, bj, oe, pem, process_model
+from .identify import IdentifyOptions, identify, load_models
 from .io import IngestReport, ReadOptions, load_schema, read_log, read_logs
+from .models import PolynomialModel, ProcessModel
+from .validate import compare, resid, select_order
 
 __version__ = "0.1.0"
 
@@ -23,6 +28,24 @@ __all__ = [
     "read_logs",
     "load_schema",
     "IngestReport",
+    "PolynomialModel",
+    "ProcessModel",
+    "PolySpec",
+    "PEMOptions",
+    "PEMResult",
+    "ProcessResult",
+    "pem",
+    "arx",
+    "armax",
+    "oe",
+    "bj",
+    "process_model",
+    "compare",
+    "resid",
+    "select_order",
+    "identify",
+    "IdentifyOptions",
+    "load_models",
     "InputError",
     "LogFormatError",
     "SchemaError",

@@ -44,12 +44,71 @@ def _cmd_inspect(args, out):
     return 0
 
 
+def _pem_options(args):
+    from .estimate import PEMOptions
+
+    return PEMOptions(max_iter=args.max_iter, tol=args.tol, initial=args.initial, focus=args.focus,
+                      display=(lambda msg: print(f"  {msg}", file=sys.stderr)) if args.verbose else None)
+
+
 def _cmd_identify(args, out):
+    from .identify import IdentifyOptions, identify
+
     dataset = _ingest(args)
     print(dataset.report.table(), file=out)
-    for path in write_results(args.out, {"ingest.json": dataset.report.to_dict()}):
+    files = {"ingest.json": dataset.report.to_dict()}
+    yaw_delay = args.yaw_delay if args.yaw_delay == "estimate" else float(args.yaw_delay)
+    options = IdentifyOptions(armax=tuple(args.armax), bj=tuple(args.bj), yaw_delay=yaw_delay,
+                              detrend=args.detrend, pem=_pem_options(args))
+    ident = identify(dataset, options=options)
+    print("", file=out)
+    print(ident.table(), file=out)
+    for model, why in ident.skipped:
+        print(f"skipped {model}: {why}", file=out)
+    files["models.json"] = ident.to_dict()
+    for path in write_results(args.out, files):
         print(f"wrote {path}", file=out)
     return 0
+
+
+def _cmd_validate(args, out):
+    from .identify import load_models, validate_models
+
+    models = load_models(args.models)
+    dataset = _ingest(args)
+    print(dataset.report.table(), file=out)
+    rows = validate_models(models, dataset)
+    print("", file=out)
+    print(f"{'model':<10} {'N':>7} {'fit 1-step %':>13} {'fit sim %':>10}  residuals", file=out)
+    for r in rows:
+        if "skipped" in r:
+            print(f"{r['model']:<10} skipped: {r['skipped']}", file=out)
+            continue
+        sim = "unstable" if r["fit_simulation"] is None else f"{r['fit_simulation']:.1f}"
+        print(f"{r['model']:<10} {r['N']:>7} {r['fit_1step']:>13.1f} {sim:>10}  {r['residuals']}", file=out)
+    if args.out:
+        for path in write_results(args.out, {"validation.json": {"models": str(args.models), "rows": rows}}):
+            print(f"wrote {path}", file=out)
+    return 0
+
+
+def _add_fit_args(p):
+    p.add_argument("--armax", type=int, nargs=4, default=(7, 7, 7, 3), metavar=("NA", "NB", "NC", "NK"),
+                   help="orders of the tilt ARMAX u -> phi_dot (default 7 7 7 3)")
+    p.add_argument("--bj", type=int, nargs=5, default=(3, 3, 3, 7, 1), metavar=("NB", "NC", "ND", "NF", "NK"),
+                   help="orders of the wheel BJ phi_dot -> theta_dot (default 3 3 3 7 1)")
+    p.add_argument("--yaw-delay", default="0", metavar="SECONDS|estimate",
+                   help="input delay of the first-order yaw models (default 0; 'estimate' searches a grid)")
+    p.add_argument("--detrend", choices=("constant", "linear", "none"), default="constant",
+                   help="removed from every segment's signals before fitting (default constant: the mean)")
+    p.add_argument("--max-iter", type=int, default=50, help="maximum PEM iterations (default 50)")
+    p.add_argument("--tol", type=float, default=None,
+                   help="relative loss decrease that stops the search (default: 0.01/N, the remaining "
+                        "step below 0.1 standard deviations)")
+    p.add_argument("--initial", choices=("estimate", "zero"), default="estimate",
+                   help="initial conditions of every segment (default estimate)")
+    p.add_argument("--focus", choices=("prediction", "simulation"), default="prediction")
+    p.add_argument("--verbose", action="store_true", help="print the search progress on stderr")
 
 
 def _cmd_simulate(args, out):
@@ -79,6 +138,7 @@ def _cmd_simulate(args, out):
 
 def _identify_parser(p):
     _add_ingest_args(p)
+    _add_fit_args(p)
     p.add_argument("--out", default="sysid-out", metavar="DIR", help="output folder (default sysid-out)")
     p.set_defaults(func=_cmd_identify)
 
@@ -92,6 +152,11 @@ def build_parser():
     _add_ingest_args(p)
     p.add_argument("--out", metavar="DIR", help="also write DIR/ingest.json")
     p.set_defaults(func=_cmd_inspect)
+    p = sub.add_parser("validate", help="fit % and residual tests of saved models on (new) logs")
+    p.add_argument("models", help="models.json written by identify")
+    _add_ingest_args(p)
+    p.add_argument("--out", metavar="DIR", help="also write DIR/validation.json")
+    p.set_defaults(func=_cmd_validate)
     p = sub.add_parser("simulate", help="write closed-loop logs of the simulated robot (the digital twin)")
     p.add_argument("--experiment", choices=("balance", "yaw"), default="balance")
     p.add_argument("--seconds", type=float, default=60.0)

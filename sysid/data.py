@@ -189,6 +189,25 @@ class IOData:
             experiment_names=[self._experiment_names[i] for i in indices],
         )
 
+    def detrend(self, type="constant"):  # noqa: A002 - the name scipy.signal.detrend uses
+        """Remove each experiment's mean (``"constant"``) or straight line (``"linear"``) from every signal.
+
+        Like MATLAB's ``detrend(data, 0)`` / ``detrend(data, 1)``; uses ``scipy.signal.detrend``.
+        """
+        from scipy.signal import detrend as _detrend
+
+        check_choice("type", type, ("constant", "linear"))
+        return IOData(
+            y=[_detrend(a, axis=0, type=type) for a in self._y],
+            u=[_detrend(a, axis=0, type=type) for a in self._u],
+            Ts=self._Ts,
+            output_names=self._output_names,
+            input_names=self._input_names,
+            output_units=self._output_units,
+            input_units=self._input_units,
+            experiment_names=self._experiment_names,
+        )
+
     def __iter__(self):
         """Iterate over experiments as (y, u) matrix pairs."""
         return iter(zip(self._y, self._u))

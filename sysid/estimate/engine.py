@@ -242,8 +242,11 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
         of ``eps`` with respect to the free parameters.
     theta0 : ndarray
     max_iter : int
-    tol : float
-        Relative loss decrease that ends the search.
+    tol : float or None
+        The search ends when the Gauss-Newton step predicts a relative loss
+        decrease below ``tol``.  None (default): ``0.01 / N``, i.e. the step
+        still to go is below 0.1 standard deviations of the estimate (in the
+        metric of the parameter covariance) -- a statistically meaningful stop.
     free : ndarray of bool, optional
         Parameters to adjust (default all).
     display : callable, optional
@@ -265,12 +268,22 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
     it = 0
     if not free.any() or max_iter == 0:
         return SearchResult(theta, ev, 0, "no free parameters" if not free.any() else "max_iter = 0", history)
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 2):
+        if it == max_iter + 1:
+            it = max_iter
+            break
         scale = np.sqrt(np.sum(ev.J**2, axis=0))
         scale[scale == 0] = 1.0
         R = scaled_r_factor(ev.J, ev.eps, scale)
         k = R.shape[1] - 1
         Rj, qe = R[:k, :k], R[:k, k]
+        predicted = float(qe @ qe) / max(ev.V, 1e-300)  # relative decrease of a full Gauss-Newton step
+        limit = 0.01 / len(ev.eps) if tol is None else tol
+        if predicted < limit:
+            termination = (f"converged: a Gauss-Newton step would lower the loss by {predicted:.2g} (relative), "
+                           f"below {limit:.2g}")
+            it -= 1
+            break
         improved = False
         while mu < 1e12:
             # min |Rj d + qe|^2 + mu |d|^2  (scaled coordinates): a small (2k x k) problem
@@ -299,7 +312,7 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
         mu = max(mu / 10.0, 1e-12)
         if display is not None:
             display(f"iteration {it}: loss {ev.V / len(ev.eps):.6g}, relative decrease {rel:.3g}, lambda {mu:.1e}")
-        if rel < tol:
+        if tol is not None and rel < tol:
             termination = f"relative loss decrease {rel:.2g} below tolerance {tol:g}"
             break
     return SearchResult(theta, ev, it, termination, history)

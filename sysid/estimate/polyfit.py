@@ -279,25 +279,25 @@ _SEARCH_DOC = """
 """
 
 
-def arx(data, *, na, nb, nk=1, options=None, max_iter=50, tol=1e-8, initial="estimate", focus="prediction",
+def arx(data, *, na, nb, nk=1, options=None, max_iter=50, tol=None, initial="estimate", focus="prediction",
         display=None):
     return pem(data, PolySpec("arx", na=na, nb=nb, nk=nk),
                options=_opts(options, max_iter, tol, initial, focus, display))
 
 
-def armax(data, *, na, nb, nc, nk=1, options=None, max_iter=50, tol=1e-8, initial="estimate", focus="prediction",
+def armax(data, *, na, nb, nc, nk=1, options=None, max_iter=50, tol=None, initial="estimate", focus="prediction",
           display=None):
     return pem(data, PolySpec("armax", na=na, nb=nb, nc=nc, nk=nk),
                options=_opts(options, max_iter, tol, initial, focus, display))
 
 
-def oe(data, *, nb, nf, nk=1, options=None, max_iter=50, tol=1e-8, initial="estimate", focus="prediction",
+def oe(data, *, nb, nf, nk=1, options=None, max_iter=50, tol=None, initial="estimate", focus="prediction",
        display=None):
     return pem(data, PolySpec("oe", nb=nb, nf=nf, nk=nk),
                options=_opts(options, max_iter, tol, initial, focus, display))
 
 
-def bj(data, *, nb, nc, nd, nf, nk=1, options=None, max_iter=50, tol=1e-8, initial="estimate", focus="prediction",
+def bj(data, *, nb, nc, nd, nf, nk=1, options=None, max_iter=50, tol=None, initial="estimate", focus="prediction",
        display=None):
     return pem(data, PolySpec("bj", nb=nb, nc=nc, nd=nd, nf=nf, nk=nk),
                options=_opts(options, max_iter, tol, initial, focus, display))

@@ -81,23 +81,29 @@ def _evaluate(theta, segments, Ts, delays, initial, jacobian=True):
 
 
 def _initial(segments, Ts, delays):
-    """Common-pole ARX(1, 1) on all inputs -> K_i, T (same T for every input to start)."""
+    """Starting values: a common time constant from a log-spaced grid, the gains by least squares.
+
+    For a fixed ``T`` the model is linear in the gains, so every grid point is
+    a least-squares problem; the best one starts the search (which then frees
+    every ``T_i``).  This does not depend on an ARX structure that a nearly
+    static channel (the yaw rate from the wheel rates) does not have.
+    """
     nu = len(delays)
-    ds = [int(np.floor(d / Ts + 1e-9)) for d in delays]
-    start = max(ds) + 2
-    rows, rhs = [], []
-    for y, U in segments:
-        if len(y) <= start:
-            continue
-        cols = [y[start - 1 : -1]] + [U[start - 1 - ds[i] : len(y) - 1 - ds[i], i] for i in range(nu)]
-        rows.append(np.column_stack(cols))
-        rhs.append(y[start:])
-    th = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
-    a = th[0] if 0.05 < th[0] < 0.9995 else np.exp(-1 / 10)
-    T0 = -Ts / np.log(a)
+    y = np.concatenate([y for y, _ in segments])
+    best = None
+    for T in np.geomspace(Ts / 5, 400 * Ts, 30):
+        X = np.zeros((len(y), nu))
+        for i in range(nu):
+            Bt, _, a = first_order_zoh_derivative(T, delays[i], Ts)
+            X[:, i] = np.concatenate([signal.lfilter(Bt, [1.0, -a], U[:, i]) for _, U in segments])
+        K, *_ = np.linalg.lstsq(X, y, rcond=None)
+        V = float(np.sum((y - X @ K) ** 2))
+        if best is None or V < best[0]:
+            best = (V, K, T)
+    _, K, T = best
     theta = np.empty(2 * nu)
-    theta[0::2] = th[1:] / (1 - a)
-    theta[1::2] = np.log(T0)
+    theta[0::2] = K
+    theta[1::2] = np.log(T)
     return theta
 
 

@@ -106,9 +106,12 @@ class PEMOptions:
     ----------
     max_iter : int
         Maximum Levenberg-Marquardt iterations (default 50).
-    tol : float
-        Stop when the relative decrease of the loss in an iteration is below
-        ``tol`` (default 1e-8).
+    tol : float or None
+        Stop when a Gauss-Newton step predicts a relative loss decrease below
+        ``tol``.  Default None: ``0.01 / N``, so the search stops when the step
+        still to go is below 0.1 standard deviations of the estimate.  A given
+        ``tol`` also stops the search when an iteration's actual relative
+        decrease falls below it.
     initial : {"zero", "estimate"}
         Initial conditions of every segment: ``"zero"`` takes pre-sample
         signals and filter states as zero; ``"estimate"`` removes, in every
@@ -126,7 +129,7 @@ class PEMOptions:
     """
 
     max_iter: int = 50
-    tol: float = 1e-8
+    tol: float | None = None
     initial: str = "estimate"
     focus: str = "prediction"
     display: Callable | None = None
@@ -136,7 +139,7 @@ class PEMOptions:
         check_choice("focus", self.focus, FOCUS)
         if not (isinstance(self.max_iter, int) and self.max_iter >= 0):
             raise OptionError(f"max_iter must be a non-negative integer, got {self.max_iter!r}")
-        if not (isinstance(self.tol, (int, float)) and self.tol >= 0):
-            raise OptionError(f"tol must be a non-negative number, got {self.tol!r}")
+        if self.tol is not None and not (isinstance(self.tol, (int, float)) and self.tol >= 0):
+            raise OptionError(f"tol must be None or a non-negative number, got {self.tol!r}")
         if self.display is not None and not callable(self.display):
             raise OptionError("display must be a callable taking one string, or None")

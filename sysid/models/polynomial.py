@@ -50,6 +50,16 @@ def _z_form(num, den):
     return np.pad(num, (0, n - len(num))), np.pad(den, (0, n - len(den)))
 
 
+def _siso(x, name):
+    """A 1-D signal from (N,) or (N, 1); anything else is an error."""
+    x = np.asarray(x, float)
+    if x.ndim == 2 and x.shape[1] == 1:
+        x = x[:, 0]
+    if x.ndim != 1:
+        raise DataError(f"{name} must have shape (N,) or (N, 1) for a single-input single-output model, got {x.shape}")
+    return x
+
+
 def _impulse(num, den, k):
     x = np.zeros(k)
     x[0] = 1.0
@@ -104,6 +114,8 @@ class PolynomialModel:
             object.__setattr__(self, "cov", c)
         object.__setattr__(self, "parameter_names", tuple(self.parameter_names))
 
+    nu = 1
+
     # --- orders -------------------------------------------------------------------
     @property
     def nk(self):
@@ -137,7 +149,9 @@ class PolynomialModel:
     # --- dynamics -----------------------------------------------------------------
     def prediction_error(self, y, u):
         """One-step prediction errors ``(D/C)(A y - (B/F) u)`` with zero initial conditions."""
-        y, u = np.asarray(y, float), np.asarray(u, float)
+        y, u = _siso(y, "y"), _siso(u, "u")
+        if len(y) != len(u):
+            raise DataError(f"y has {len(y)} samples but u has {len(u)}")
         w = signal.lfilter(self.B, self.F, u)
         v = signal.lfilter(self.A, [1.0], y) - w
         return signal.lfilter(self.D, self.C, v)
@@ -153,7 +167,7 @@ class PolynomialModel:
         if not self.is_stable():
             raise InputError("the model is unstable (A F has roots outside the unit circle): "
                              "simulation diverges; use predict(..., horizon=k) with a finite k")
-        return signal.lfilter(self.B, np.convolve(self.A, self.F), np.asarray(u, float))
+        return signal.lfilter(self.B, np.convolve(self.A, self.F), _siso(u, "u"))
 
     def predict(self, y, u, *, horizon):
         """k-step-ahead prediction ``y_hat(t | t - horizon)``.
@@ -174,7 +188,7 @@ class PolynomialModel:
             return self.simulate(u)
         if not (float(horizon).is_integer() and horizon >= 1):
             raise InputError(f"horizon must be a positive integer or numpy.inf, got {horizon!r}")
-        y = np.asarray(y, float)
+        y = _siso(y, "y")
         eps = self.prediction_error(y, u)
         hbar = _impulse(self.C, np.convolve(self.A, self.D), int(horizon))
         return y - signal.lfilter(hbar, [1.0], eps)

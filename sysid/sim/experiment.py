@@ -61,7 +61,9 @@ class ExperimentConfig:
     band : (float, float)
         Excitation band, fractions of Nyquist.
     actuator_delay : int
-        Periods between computing a duty and applying it.
+        Periods between computing a duty and applying it (default 2: computation and the serial
+        link to the power amplifier; the first response of ``phi_dot`` to ``u`` then appears at
+        ``q^-3``, the paper's ``nk = 3``).
     sensors : SensorParams
     link : LinkParams
     initial_tilt : float
@@ -78,7 +80,7 @@ class ExperimentConfig:
     excitation: str = "prbs"
     amplitude: float = 6.0
     band: tuple = (0.0, 0.25)
-    actuator_delay: int = 1
+    actuator_delay: int = 2
     sensors: SensorParams = field(default_factory=SensorParams)
     link: LinkParams = NO_FAULTS
     initial_tilt: float = 0.0
@@ -218,6 +220,7 @@ def simulate(config=None, *, seed=0, stabilizer=None):
         v_l, v_r = duty_to_voltage(robot, a1), duty_to_voltage(robot, a2)
         for _ in range(c.substeps):
             x = rk4_step(robot, x, v_l, v_r, h)
+            sensors.track(x, h)
         if abs(x[1]) > c.fall_angle:
             raise RobotFell(
                 f"robot {c.robot} fell at t = {(k + 1) * c.T0:.3f} s (tilt {x[1]:.2f} rad) in a {c.experiment} "

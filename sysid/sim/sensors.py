@@ -28,6 +28,10 @@ class SensorParams:
         Encoder counts per wheel revolution (None: the robot's).
     delay_steps : int
         Transport delay of every measurement, in DSP periods.
+    gyro_lowpass_hz : float or None
+        Cut-off of the gyros' internal first-order low-pass filter, Hz (MEMS
+        gyros filter before sampling; the Mini Segway's runs at 60 Hz).  None:
+        no filter.
     """
 
     gyro_noise_std: float = 0.004
@@ -36,6 +40,7 @@ class SensorParams:
     tilt_noise_std: float = 0.001
     encoder_cpr: int | None = None
     delay_steps: int = 0
+    gyro_lowpass_hz: float | None = 60.0
 
     def to_dict(self):
         return asdict(self)
@@ -46,8 +51,9 @@ class Sensors:
 
     ``measure(x)`` returns what the DSP reads at a sampling instant: wheel
     rates from encoder differences over the last period (relative to the
-    body, as motor-shaft encoders measure), gyro tilt and yaw rates with
-    bias and noise, and the tilt estimate.
+    body, as motor-shaft encoders measure), gyro tilt and yaw rates
+    (low-passed inside the gyro, see :meth:`track`) with bias and noise, and
+    the tilt estimate.
     """
 
     def __init__(self, params, robot, rng, T0):
@@ -59,6 +65,18 @@ class Sensors:
         self.bias = [rng.normal(0, params.gyro_bias_init_std), rng.normal(0, params.gyro_bias_init_std)]
         self.prev_counts = None
         self.queue = deque()
+        self.gyro = None  # filtered (phi_dot, psi_dot), continuous-time first order
+
+    def track(self, x, h):
+        """Advance the gyros' low-pass filters over an integration sub-step of ``h`` seconds."""
+        if self.gyro is None:
+            self.gyro = [x[4], x[5]]
+            return
+        if self.p.gyro_lowpass_hz is None:
+            self.gyro = [x[4], x[5]]
+            return
+        a = math.exp(-2 * math.pi * self.p.gyro_lowpass_hz * h)
+        self.gyro = [a * self.gyro[0] + (1 - a) * x[4], a * self.gyro[1] + (1 - a) * x[5]]
 
     def _counts(self, x):
         theta, phi, psi = x[0], x[1], x[2]
@@ -71,6 +89,8 @@ class Sensors:
     def measure(self, x):
         p, rng = self.p, self.rng
         counts = self._counts(x)
+        if self.gyro is None or self.p.gyro_lowpass_hz is None:
+            self.gyro = [x[4], x[5]]
         if self.prev_counts is None:
             self.prev_counts = counts
         step = 2 * math.pi / self.cpr / self.T0
@@ -79,8 +99,8 @@ class Sensors:
         meas = {
             "theta1_dot": rates[0],
             "theta2_dot": rates[1],
-            "phi_dot": x[4] + self.bias[0] + rng.normal(0, p.gyro_noise_std),
-            "psi_dot": x[5] + self.bias[1] + rng.normal(0, p.gyro_noise_std),
+            "phi_dot": self.gyro[0] + self.bias[0] + rng.normal(0, p.gyro_noise_std),
+            "psi_dot": self.gyro[1] + self.bias[1] + rng.normal(0, p.gyro_noise_std),
             "theta_enc": 0.5 * (counts[0] + counts[1]) * 2 * math.pi / self.cpr,
             "theta_diff_enc": (counts[1] - counts[0]) * 2 * math.pi / self.cpr,
             "phi_est": x[1] + rng.normal(0, p.tilt_noise_std),

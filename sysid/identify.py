@@ -1,0 +1,272 @@
+"""The identification stage of the workbench: which model is fitted on which logs.
+
+From a :class:`~sysid.data.Dataset`:
+
+- ``balance`` logs: the tilt model, ARMAX ``u -> phi_dot`` (paper: na = nb = nc = 7, nk = 3),
+  and the wheel model, BJ ``phi_dot -> theta_dot`` (paper: nb = 3, nc = 3, nd = 3, nf = 7, nk = 1);
+- ``yaw`` logs: first-order process models ``theta1_u1`` (``u1 -> theta1_dot``),
+  ``theta2_u2`` (``u2 -> theta2_dot``) and one two-input fit
+  ``theta1_dot, theta2_dot -> psi_dot`` giving ``psi_theta1`` and ``psi_theta2``.
+
+What the logs do not support is skipped with the reason.  Every fitted model is validated
+on its estimation data (one-step fit, residual tests).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .estimate import PEMOptions, armax, bj, process_model
+from .models import PolynomialModel, ProcessModel
+from .validate import compare, resid
+
+__all__ = ["IdentifyOptions", "Identification", "identify", "load_models", "validate_models"]
+
+
+@dataclass(frozen=True)
+class IdentifyOptions:
+    """Orders and search options of the identification stage (the paper's orders by default).
+
+    Attributes
+    ----------
+    armax : (na, nb, nc, nk)
+    bj : (nb, nc, nd, nf, nk)
+    yaw_delay : float or "estimate"
+        Input delay of the first-order yaw models, seconds.
+    detrend : {"constant", "linear", "none"}
+        What is removed from every signal of every segment before fitting
+        (default: the mean; gyro biases and drift offsets are not dynamics).
+    pem : PEMOptions
+    """
+
+    armax: tuple = (7, 7, 7, 3)
+    bj: tuple = (3, 3, 3, 7, 1)
+    yaw_delay: object = 0.0
+    detrend: str = "constant"
+    pem: PEMOptions = field(default_factory=PEMOptions)
+
+    def __post_init__(self):
+        from .errors import check_choice
+
+        check_choice("detrend", self.detrend, ("constant", "linear", "none"))
+        if len(self.armax) != 4 or len(self.bj) != 5:
+            raise InputError(f"armax needs (na, nb, nc, nk) and bj (nb, nc, nd, nf, nk); got {self.armax}, {self.bj}")
+
+    def to_dict(self):
+        return {"armax": list(self.armax), "bj": list(self.bj), "yaw_delay": self.yaw_delay, "detrend": self.detrend,
+                "max_iter": self.pem.max_iter, "tol": self.pem.tol, "initial": self.pem.initial,
+                "focus": self.pem.focus}
+
+
+@dataclass(frozen=True)
+class FittedModel:
+    """One identified model with its validation on the estimation data."""
+
+    key: str
+    label: str
+    result: object
+    fit_1step: float
+    fit_sim: float | None
+    verdict: str
+    files: tuple
+
+
+@dataclass(frozen=True)
+class Identification:
+    """All models identified from a dataset, and what was skipped."""
+
+    Ts: float
+    fitted: tuple
+    skipped: tuple
+    options: IdentifyOptions
+
+    def get(self, key):
+        for f in self.fitted:
+            if f.key == key:
+                return f
+        return None
+
+    def table(self):
+        head = ("model", "structure", "signals", "N", "fit 1-step %", "fit sim %", "iter", "residuals")
+        rows = []
+        for f in self.fitted:
+            r = f.result
+            if hasattr(r, "spec"):
+                o = r.model.orders
+                struct = {"armax": f"ARMAX({o['na']},{o['nb']},{o['nc']},{o['nk']})",
+                          "bj": f"BJ({o['nb']},{o['nc']},{o['nd']},{o['nf']},{o['nk']})"}.get(r.spec.structure,
+                                                                                           r.spec.structure)
+                sig = f"{r.model.input_name} -> {r.model.output_name}"
+            else:
+                struct = "K/(Tp+1)"
+                sig = f"{', '.join(r.model.input_names)} -> {r.model.output_name}"
+            sim = "unstable" if f.fit_sim is None else f"{f.fit_sim:.1f}"
+            rows.append((f.label, struct, sig, str(r.n_samples), f"{f.fit_1step:.1f}", sim, str(r.iterations),
+                         f.verdict))
+        if not rows:
+            return "no models fitted"
+        widths = [max(len(x[i]) for x in [head, *rows]) for i in range(len(head))]
+        fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+        lines = [fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [fmt.format(*r) for r in rows]
+        for f in self.fitted:
+            r = f.result
+            if hasattr(r, "K"):
+                for i, name in enumerate(r.model.input_names):
+                    lines.append(f"  {f.label}: {name}: K = {r.K[i]:.4g} +- {r.K_std[i]:.2g}, "
+                                 f"T = {r.T[i]:.4g} +- {r.T_std[i]:.2g} s, delay {r.delay[i]:g} s")
+        return "\n".join(lines)
+
+    def to_dict(self):
+        """The models.json document."""
+        models = {}
+        for f in self.fitted:
+            r = f.result
+            if f.key in ("tilt", "wheel"):
+                d = r.to_dict()
+                d.update(fit_percent=f.fit_1step, fit_simulation_percent=f.fit_sim, residuals=f.verdict,
+                         files=list(f.files))
+                models[f.key] = d
+            else:
+                yaw = models.setdefault("yaw", {})
+                names = ("psi_theta1", "psi_theta2") if f.key == "psi" else (f.key,)
+                for i, name in enumerate(names):
+                    e = r.model.entry(i, fit_percent=f.fit_1step)
+                    e.update(residuals=f.verdict, files=list(f.files), iterations=r.iterations)
+                    if f.key == "psi":
+                        e["joint_fit"] = "theta1_dot, theta2_dot -> psi_dot (one two-input fit)"
+                        e["covariance_joint"] = r.model.cov.tolist() if r.model.cov is not None else None
+                    yaw[name] = e
+        return {"Ts": self.Ts, "models": models, "skipped": [{"model": m, "reason": why} for m, why in self.skipped],
+                "options": self.options.to_dict()}
+
+
+def _validate(result, data):
+    c = compare(result.model, data, horizon=1)
+    r = resid(result.model, data)
+    sim = getattr(result, "fit_simulation", getattr(result, "fit_percent", None))
+    return float(np.mean(c.fits)), sim, r.verdict
+
+
+def identify(dataset, *, options=None):
+    """Fit every model the dataset supports.
+
+    Parameters
+    ----------
+    dataset : Dataset
+    options : IdentifyOptions, optional
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    DataError
+        A model's logs exist but cannot support it (too short, no excitation, ...);
+        the message names the files.
+    """
+    o = options or IdentifyOptions()
+    fitted, skipped = [], []
+    kinds = dataset.experiments()
+
+    def files(kind):
+        return tuple(lg.path for lg in dataset.logs if lg.experiment == kind and any(s.used for s in lg.segments))
+
+    def run(key, label, kind, fit, data):
+        if o.detrend != "none":
+            data = data.detrend(o.detrend)
+        try:
+            result = fit(data)
+        except InputError as exc:
+            raise type(exc)(f"{label} model from {', '.join(files(kind))}: {exc}") from None
+        f1, fs, verdict = _validate(result, data)
+        fitted.append(FittedModel(key, label, result, f1, fs, verdict, files(kind)))
+
+    if "balance" in kinds:
+        na, nb, nc, nk = o.armax
+        run("tilt", "tilt", "balance", lambda d: armax(d, na=na, nb=nb, nc=nc, nk=nk, options=o.pem),
+            dataset.select(inputs="u", outputs="phi_dot", experiment="balance"))
+        bnb, bnc, bnd, bnf, bnk = o.bj
+        run("wheel", "wheel", "balance", lambda d: bj(d, nb=bnb, nc=bnc, nd=bnd, nf=bnf, nk=bnk, options=o.pem),
+            dataset.select(inputs="phi_dot", outputs="theta_dot", experiment="balance"))
+    else:
+        skipped += [("tilt", "no balance logs"), ("wheel", "no balance logs")]
+    if "yaw" in kinds:
+        def pm(d):
+            return process_model(d, delay=o.yaw_delay, options=o.pem)
+
+        run("theta1_u1", "theta1_u1", "yaw", pm, dataset.select(inputs="u1", outputs="theta1_dot", experiment="yaw"))
+        run("theta2_u2", "theta2_u2", "yaw", pm, dataset.select(inputs="u2", outputs="theta2_dot", experiment="yaw"))
+        run("psi", "psi_theta1,2", "yaw", pm,
+            dataset.select(inputs=["theta1_dot", "theta2_dot"], outputs="psi_dot", experiment="yaw"))
+    else:
+        skipped += [("yaw", "no yaw logs")]
+    return Identification(dataset.Ts, tuple(fitted), tuple(skipped), o)
+
+
+def load_models(path):
+    """Read a models.json: ``{"tilt": PolynomialModel, "wheel": ..., "theta1_u1": ProcessModel, ...}``."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    if not isinstance(doc, dict) or "models" not in doc:
+        raise InputError(f"{path}: expected a models.json with a 'models' key")
+    out = {}
+    m = doc["models"]
+    for key in ("tilt", "wheel"):
+        if key in m:
+            out[key] = PolynomialModel.from_dict(m[key])
+    yaw = m.get("yaw", {})
+    for key in ("theta1_u1", "theta2_u2"):
+        if key in yaw:
+            out[key] = ProcessModel.from_dict(yaw[key])
+    if "psi_theta1" in yaw and "psi_theta2" in yaw:
+        a, b = yaw["psi_theta1"], yaw["psi_theta2"]
+        cov = a.get("covariance_joint")
+        out["psi"] = ProcessModel(K=(a["K"], b["K"]), T=(a["T"], b["T"]), delay=(a["delay"], b["delay"]),
+                                  Ts=a["Ts"], noise_variance=a.get("noise_variance", 0.0),
+                                  cov=None if cov is None else np.asarray(cov),
+                                  input_names=(a["input"], b["input"]), output_name=a["output"])
+    return out
+
+
+_SIGNALS = {"tilt": ("u", "phi_dot", "balance"), "wheel": ("phi_dot", "theta_dot", "balance"),
+            "theta1_u1": ("u1", "theta1_dot", "yaw"), "theta2_u2": ("u2", "theta2_dot", "yaw"),
+            "psi": (["theta1_dot", "theta2_dot"], "psi_dot", "yaw")}
+
+
+def validate_models(models, dataset, *, detrend="constant"):
+    """Fit % (1-step and simulation) and residual verdicts of saved models on (new) logs.
+
+    Returns
+    -------
+    list of dict
+        One row per model that the dataset has logs for.
+    """
+    rows = []
+    kinds = dataset.experiments()
+    for key, model in models.items():
+        ins, out, kind = _SIGNALS[key]
+        if kind not in kinds:
+            rows.append({"model": key, "skipped": f"no {kind} logs"})
+            continue
+        data = dataset.select(inputs=ins, outputs=out, experiment=kind)
+        if detrend != "none":
+            data = data.detrend(detrend)
+        f1 = compare(model, data, horizon=1).fit
+        try:
+            fs = compare(model, data, horizon=np.inf).fit
+        except InputError:
+            fs = None
+        rows.append({"model": key, "N": data.N, "fit_1step": f1, "fit_simulation": fs,
+                     "residuals": resid(model, data).verdict})
+    return rows
