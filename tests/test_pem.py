@@ -188,11 +188,25 @@ def test_summary_reports_what_a_user_needs():
     assert r.cov.shape == (16, 16) and np.all(np.isfinite(r.std))
 
 
-def test_unidentifiable_direction_is_reported():
-    # an input that is a pure delay of another parameter's regressor: ARX with nb=2 on a PRBS held
-    # for 2 samples cannot tell b1 from b2 on the hold boundaries... use an exactly collinear case:
+def test_covariance_reports_an_unidentifiable_direction():
+    # two identical Jacobian columns: only their sum is identifiable
     rng = np.random.default_rng(1)
-    u = np.repeat(rng.standard_normal(1500), 2)  # u(t) = u(t-1) every other sample: still PE of order 2
-    y = np.convolve(u, [0, 1.0, 0.5])[: len(u)] + 0.01 * rng.standard_normal(len(u))
-    r = sysid.arx(IOData(y=y, u=u, Ts=0.005), na=0, nb=2)
-    assert r.unidentifiable == () and np.all(r.std < 0.01)
+    x = rng.standard_normal(1000)
+    J = np.column_stack((x, x, rng.standard_normal(1000)))
+    cov, s, dirs = engine.covariance(J, 1.0)
+    assert len(dirs) == 1
+    np.testing.assert_allclose(np.abs(dirs[0][:2]), np.sqrt(0.5), atol=1e-8)  # the difference direction
+    assert np.all(np.isfinite(cov))
+    # the identifiable sum theta1 + theta2 keeps the variance of the reduced regression on [x, z]
+    v = np.array([1.0, 1.0, 0.0])
+    reduced = np.linalg.inv(np.column_stack((x, J[:, 2])).T @ np.column_stack((x, J[:, 2])))
+    assert v @ cov @ v == pytest.approx(reduced[0, 0], rel=1e-6)
+
+
+def test_condition_of_a_badly_scaled_information_matrix_is_handled():
+    # columns differing by 1e8 in scale: the column scaling keeps the covariance exact
+    rng = np.random.default_rng(2)
+    J = rng.standard_normal((2000, 3)) * np.array([1e-4, 1.0, 1e4])
+    cov, _, dirs = engine.covariance(J, 2.0)
+    np.testing.assert_allclose(cov, 2.0 * np.linalg.inv(J.T @ J), rtol=1e-9)
+    assert dirs == []

@@ -214,7 +214,8 @@ def scaled_r_factor(J, eps, scale):
         if d.min() > 1e-7 * d.max():
             T = linalg.solve_triangular(R1, np.eye(p + 1), lower=False, check_finite=False)
             T[:p] /= scale[:, None]
-            Q1 = J @ T[:p] + np.outer(eps, T[p])
+            Q1 = np.asfortranarray(J @ T[:p])
+            Q1 = linalg.blas.dger(1.0, eps, T[p], a=Q1, overwrite_a=True)  # + eps T[p] in place
             R2 = linalg.cholesky(Q1.T @ Q1, lower=False, check_finite=False)
             return R2 @ R1
     except linalg.LinAlgError:

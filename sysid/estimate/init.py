@@ -22,25 +22,43 @@ from .engine import reflect, scaled_r_factor
 __all__ = ["arx_ls", "long_arx_order", "hannan_rissanen", "sk_fit", "arma_hr", "initial_theta"]
 
 
-def _lagged(x, lags, start):
-    """Rows t = start..n-1 of [x(t - l) for l in lags]."""
-    n = len(x)
-    return np.column_stack([x[start - l : n - l] for l in lags]) if lags else np.zeros((n - start, 0))
+INIT_SAMPLES = 100_000  # starting values use at most this many samples (whole segments first)
+
+
+def _subset(segments, limit=INIT_SAMPLES):
+    """Leading segments (the last one cut) holding at most ``limit`` samples."""
+    out, total = [], 0
+    for y, u in segments:
+        if total >= limit:
+            break
+        take = min(len(y), limit - total)
+        out.append((y[:take], u[:take]))
+        total += take
+    return out
 
 
 def _regression(segments, na, nb, nk, extra=None, nextra=0):
-    """Stacked ARX(-like) regression  y(t) = -a y(t-i) + b u(t-nk-j+1) + c x(t-i)."""
+    """Stacked ARX(-like) regression  y(t) = -a y(t-i) + b u(t-nk-j+1) + c x(t-i), preallocated."""
     start = max(na, nb + nk - 1, nextra, 1)
-    Phi, Y = [], []
-    for idx, (y, u) in enumerate(segments):
-        if len(y) <= start:
-            continue
-        cols = [-_lagged(y, list(range(1, na + 1)), start), _lagged(u, list(range(nk, nk + nb)), start)]
-        if nextra:
-            cols.append(_lagged(extra[idx], list(range(1, nextra + 1)), start))
-        Phi.append(np.hstack(cols))
-        Y.append(y[start:])
-    return np.vstack(Phi), np.concatenate(Y), start
+    used = [i for i, (y, _) in enumerate(segments) if len(y) > start]
+    rows = sum(len(segments[i][0]) - start for i in used)
+    Phi = np.empty((rows, na + nb + nextra), order="F")
+    Y = np.empty(rows)
+    r = 0
+    for i in used:
+        y, u = segments[i]
+        n = len(y)
+        m = n - start
+        for j in range(na):
+            Phi[r : r + m, j] = -y[start - 1 - j : n - 1 - j]
+        for j in range(nb):
+            lag = nk + j
+            Phi[r : r + m, na + j] = u[start - lag : n - lag]
+        for j in range(nextra):
+            Phi[r : r + m, na + nb + j] = extra[i][start - 1 - j : n - 1 - j]
+        Y[r : r + m] = y[start:]
+        r += m
+    return Phi, Y, start
 
 
 def _lstsq_scaled(Phi, Y):
@@ -127,7 +145,8 @@ def arma_hr(series, nc, nd):
 
 
 def initial_theta(spec, segments, Ts):
-    """Starting parameter vector for ``spec`` from the data."""
+    """Starting parameter vector for ``spec`` from the data (at most INIT_SAMPLES of them)."""
+    segments = _subset(segments)
     if spec.structure == "arx":
         A, B = arx_ls(segments, spec.na, spec.nb, spec.nk)
         return spec.pack(A, B, [1.0], [1.0], [1.0])

@@ -47,10 +47,13 @@ def check_data(data, n_params, max_lag, *, pe_order, what):
                 raise DataError(f"{what}: signal {name!r} is constant ({arr[0, j]:g}): nothing to identify")
     for j, name in enumerate(data.input_names):
         if pe_order > 0:
-            u = np.concatenate([data.inputs[i][:, j] - data.inputs[i][:, j].mean() for i in usable])
+            # persistent excitation of order k: the sample covariance of [u(t) ... u(t-k+1)] is
+            # non-singular; checked on the data matrix (exact rank) of at most 50,000 samples
+            k = pe_order
+            u = np.concatenate([data.inputs[i][:, j] - data.inputs[i][:, j].mean() for i in usable])[:50_000]
             n = len(u)
-            k = min(pe_order, n // 2)
-            H = np.column_stack([u[k - l : n - l] for l in range(k)])
+            k = min(k, n // 2)
+            H = np.column_stack([u[k - 1 - lag : n - lag] for lag in range(k)])
             s = np.linalg.svd(H / np.sqrt(n), compute_uv=False)
             if s[-1] <= 1e-8 * s[0]:
                 raise DataError(

@@ -66,7 +66,7 @@ def _impulse(num, den, k):
     return signal.lfilter(num, den, x)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PolynomialModel:
     """An identified (or given) SISO polynomial model.
 
@@ -87,7 +87,7 @@ class PolynomialModel:
     input_name, output_name : str
     """
 
-    A: np.ndarray
+    A: np.ndarray = field(default_factory=lambda: _arr([1.0]))
     B: np.ndarray
     C: np.ndarray = field(default_factory=lambda: _arr([1.0]))
     D: np.ndarray = field(default_factory=lambda: _arr([1.0]))

@@ -1,0 +1,96 @@
+"""identify / validate end to end on simulated logs: models.json contract, skipped models, exit codes."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sysid.cli import identify_main, main
+from sysid.sim import SAMPLE_FAULTS, ExperimentConfig, simulate
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("logs")
+    bal = simulate(ExperimentConfig(experiment="balance", seconds=40, link=SAMPLE_FAULTS), seed=11).write(d / "bal.csv")
+    yaw = simulate(ExperimentConfig(experiment="yaw", seconds=20, amplitude=20, band=(0, 0.1), link=SAMPLE_FAULTS),
+                   seed=12).write(d / "yaw.csv")
+    return d, bal, yaw
+
+
+def test_identify_writes_models_json(logs, tmp_path, capsys):
+    d, bal, yaw = logs
+    out = tmp_path / "out"
+    assert identify_main([str(bal), str(yaw), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "ARMAX(7,7,7,3)" in text and "BJ(3,3,3,7,1)" in text and "K/(Tp+1)" in text
+    doc = json.loads((out / "models.json").read_text())
+    assert doc["Ts"] == 0.005
+    tilt, wheel = doc["models"]["tilt"], doc["models"]["wheel"]
+    for m, structure, inp, outp in ((tilt, "armax", "u", "phi_dot"), (wheel, "bj", "phi_dot", "theta_dot")):
+        assert m["structure"] == structure and m["input"] == inp and m["output"] == outp
+        for key in ("nk", "A", "B", "C", "D", "F", "noise_variance", "parameters", "fit_percent"):
+            assert key in m
+        p = m["parameters"]
+        assert len(p["names"]) == len(p["values"]) == len(p["covariance"])
+    assert tilt["nk"] == 3 and len(tilt["A"]) == 8 and len(tilt["B"]) == 10
+    yawm = doc["models"]["yaw"]
+    assert set(yawm) == {"theta1_u1", "theta2_u2", "psi_theta1", "psi_theta2"}
+    for m in yawm.values():
+        for key in ("K", "T", "K_std", "T_std", "delay", "fit_percent"):
+            assert key in m
+        assert m["T"] > 0
+    # the kinematics of the simulated robot: psi_dot ~ (R/W)(theta2_dot - theta1_dot), R/W = 0.2857
+    assert yawm["psi_theta1"]["K"] < -0.15 and yawm["psi_theta2"]["K"] > 0.15
+    assert (out / "ingest.json").exists()
+
+
+def test_identify_skips_what_the_logs_do_not_support(logs, tmp_path, capsys):
+    d, bal, yaw = logs
+    assert identify_main([str(yaw), "--out", str(tmp_path / "o")]) == 0
+    text = capsys.readouterr().out
+    assert "skipped tilt: no balance logs" in text and "skipped wheel: no balance logs" in text
+    doc = json.loads((tmp_path / "o" / "models.json").read_text())
+    assert "tilt" not in doc["models"] and {s["model"] for s in doc["skipped"]} == {"tilt", "wheel"}
+
+
+def test_validate_saved_models_on_new_logs(logs, tmp_path, capsys):
+    d, bal, yaw = logs
+    identify_main([str(bal), "--out", str(tmp_path / "o")])
+    new = simulate(ExperimentConfig(experiment="balance", seconds=20), seed=99).write(tmp_path / "new.csv")
+    capsys.readouterr()
+    assert main(["validate", str(tmp_path / "o" / "models.json"), str(new), "--out", str(tmp_path / "v")]) == 0
+    text = capsys.readouterr().out
+    assert "tilt" in text and "wheel" in text
+    rows = json.loads((tmp_path / "v" / "validation.json").read_text())["rows"]
+    tilt = next(r for r in rows if r["model"] == "tilt")
+    assert tilt["fit_1step"] > 80 and tilt["fit_simulation"] is None  # unstable tilt model: no simulation
+
+
+def test_log_without_excitation_exits_2(tmp_path, capsys):
+    res = simulate(ExperimentConfig(experiment="balance", seconds=10, excitation="none",
+                                    sensors=__import__("sysid.sim", fromlist=["SensorParams"]).SensorParams(
+                                        gyro_noise_std=0, gyro_bias_b=0, gyro_bias_init_std=0, tilt_noise_std=0)),
+                   seed=1)
+    p = res.write(tmp_path / "flat.csv")
+    out = tmp_path / "out"
+    assert identify_main([str(p), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "tilt model from" in err and "flat.csv" in err and "constant" in err
+    assert not out.exists()
+
+
+def test_bad_orders_exit_2(logs, tmp_path, capsys):
+    d, bal, yaw = logs
+    assert identify_main([str(bal), "--armax", "7", "-1", "7", "3", "--out", str(tmp_path / "o")]) == 2
+    assert "nb must be >= 1" in capsys.readouterr().err
+
+
+def test_models_json_round_trip_through_load_models(logs, tmp_path):
+    import sysid
+
+    d, bal, yaw = logs
+    identify_main([str(bal), str(yaw), "--out", str(tmp_path / "o")])
+    models = sysid.load_models(tmp_path / "o" / "models.json")
+    assert set(models) == {"tilt", "wheel", "theta1_u1", "theta2_u2", "psi"}
+    assert models["psi"].nu == 2 and np.all(np.isfinite(models["tilt"].A))
