@@ -5,8 +5,9 @@ BJ(nb=3, nc=3, nd=3, nf=7, nk=1) fits for N = 1e3 ... 1e6 samples, and, when SIP
 (PyPI ``sippy-unipi``) is installed, the same fits by SIPPY (ARMAX: ILLS and OPT; BJ: OPT)
 on the same data.
 
-Accuracy: ``G err`` is ``||G_est - G_true|| / ||G_true||`` over a log-spaced frequency grid
-(0.5 rad/s to 0.9 Nyquist); ``rms z`` is the RMS of (estimate - truth) / standard error
+Accuracy: ``G err`` is the median over a log-spaced frequency grid (0.5 rad/s to 0.9 Nyquist)
+of ``|G_est - G_true| / |G_true|`` (the median, because the unstable tilt plant has a DC gain
+near 2e4 that closed-loop data pin down poorly, and a norm would only measure that); ``rms z`` is the RMS of (estimate - truth) / standard error
 over the parameters (sysid only; SIPPY reports no covariance).
 
 Run:  python bench/pem.py [--max-n 1000000] [--sippy-max-n 24000]
@@ -41,7 +42,7 @@ def g_true(num, den):
 
 
 def g_err(G, Gt):
-    return float(np.linalg.norm(G - Gt) / np.linalg.norm(Gt))
+    return float(np.median(np.abs(G - Gt) / np.abs(Gt)))
 
 
 def timed(fn):

@@ -269,10 +269,7 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
     it = 0
     if not free.any() or max_iter == 0:
         return SearchResult(theta, ev, 0, "no free parameters" if not free.any() else "max_iter = 0", history)
-    for it in range(1, max_iter + 2):
-        if it == max_iter + 1:
-            it = max_iter
-            break
+    while it < max_iter:
         scale = np.sqrt(np.sum(ev.J**2, axis=0))
         scale[scale == 0] = 1.0
         R = scaled_r_factor(ev.J, ev.eps, scale)
@@ -283,8 +280,8 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
         if predicted < limit:
             termination = (f"converged: a Gauss-Newton step would lower the loss by {predicted:.2g} (relative), "
                            f"below {limit:.2g}")
-            it -= 1
             break
+        it += 1
         improved = False
         while mu < 1e12:
             # min |Rj d + qe|^2 + mu |d|^2  (scaled coordinates): a small (2k x k) problem
