@@ -43,17 +43,8 @@ def first_order_zoh(K, T, delay, Ts):
         raise InputError(f"time constant T must be positive seconds, got {T}")
     if not delay >= 0:
         raise InputError(f"delay must be >= 0 seconds, got {delay}")
-    a = np.exp(-Ts / T)
-    n_delay = delay / Ts
-    d = int(np.floor(n_delay + 1e-9))
-    eps = max(n_delay - d, 0.0)
-    a_eps = a ** (1.0 - eps)
-    B = np.zeros(d + 3)
-    B[d + 1] = K * (1.0 - a_eps)
-    B[d + 2] = K * (a_eps - a)
-    if eps < 1e-9:
-        B = B[: d + 2]
-    return B, np.array([1.0, -a])
+    Bt, _, a = first_order_zoh_derivative(T, delay, Ts)
+    return K * Bt, np.array([1.0, -a])
 
 
 def first_order_zoh_derivative(T, delay, Ts):
