@@ -66,6 +66,20 @@ def _cmd_identify(args, out):
     for model, why in ident.skipped:
         print(f"skipped {model}: {why}", file=out)
     files["models.json"] = ident.to_dict()
+    if ident.fitted and not args.no_uncertainty:
+        from .identify import UncertaintyOptions, model_weights, weights_document
+        from .report import plot_uncertainty
+
+        uopts = UncertaintyOptions(order=args.weight_order, domain=args.weight_domain, kind=args.uncertainty,
+                                   confidence=args.confidence)
+        weights = model_weights(ident, dataset, options=uopts)
+        print("", file=out)
+        print("uncertainty weights:", file=out)
+        for key, (w, errs, n_refits) in weights.items():
+            print(f"  {key}: {w.describe()}", file=out)
+            fig = plot_uncertainty(w, errs, title=f"{key}: {w.kind} uncertainty")
+            files[f"figures/uncertainty_{key}.png"] = fig
+        files["uncertainty.json"] = weights_document(weights, uopts)
     for path in write_results(args.out, files):
         print(f"wrote {path}", file=out)
     return 0
@@ -109,6 +123,13 @@ def _add_fit_args(p):
                    help="initial conditions of every segment (default estimate)")
     p.add_argument("--focus", choices=("prediction", "simulation"), default="prediction")
     p.add_argument("--verbose", action="store_true", help="print the search progress on stderr")
+    p.add_argument("--no-uncertainty", action="store_true", help="skip the uncertainty weights")
+    p.add_argument("--uncertainty", choices=("multiplicative", "additive"), default="multiplicative",
+                   help="form of the uncertainty weights (default multiplicative)")
+    p.add_argument("--weight-order", type=int, choices=(1, 2, 3), default=2, help="order of the weights (default 2)")
+    p.add_argument("--weight-domain", choices=("continuous", "discrete"), default="continuous")
+    p.add_argument("--confidence", type=float, default=0.95,
+                   help="quantile of the sampled model errors the envelope keeps (default 0.95)")
 
 
 def _cmd_simulate(args, out):

@@ -310,14 +310,14 @@ class Dataset:
             k for k in EXPERIMENTS if any(s.used for lg in self.logs if lg.experiment == k for s in lg.segments)
         )
 
-    def segments(self, experiment=None):
-        """Used segments, optionally only of one experiment kind."""
+    def segments(self, experiment=None, source=None):
+        """Used segments, optionally only of one experiment kind and/or one file."""
         if experiment is not None:
             check_choice("experiment", experiment, EXPERIMENTS)
         return tuple(
             s
             for lg in self.logs
-            if experiment is None or lg.experiment == experiment
+            if (experiment is None or lg.experiment == experiment) and (source is None or lg.path == str(source))
             for s in lg.segments
             if s.used
         )
@@ -328,7 +328,7 @@ class Dataset:
                 return lg.units[name]
         return DEFAULT_UNITS.get(name, "")
 
-    def select(self, *, inputs, outputs, experiment=None):
+    def select(self, *, inputs, outputs, experiment=None, source=None):
         """Input-output data for an estimator.
 
         Parameters
@@ -337,6 +337,8 @@ class Dataset:
             Signal names (canonical, derived ``u``, ``theta_dot``, ``theta`` or extra columns).
         experiment : {"balance", "yaw"}, optional
             Use only logs of this kind.
+        source : str, optional
+            Use only this file.
 
         Returns
         -------
@@ -345,7 +347,7 @@ class Dataset:
         """
         ins = (inputs,) if isinstance(inputs, str) else tuple(inputs)
         outs = (outputs,) if isinstance(outputs, str) else tuple(outputs)
-        segs = self.segments(experiment)
+        segs = self.segments(experiment, source)
         if not segs:
             kind = f"{experiment!r} " if experiment else ""
             raise DataError(f"no used {kind}segments in the dataset")

@@ -25,7 +25,8 @@ from .estimate import PEMOptions, armax, bj, process_model
 from .models import PolynomialModel, ProcessModel
 from .validate import compare, resid
 
-__all__ = ["IdentifyOptions", "Identification", "identify", "load_models", "validate_models"]
+__all__ = ["IdentifyOptions", "Identification", "identify", "load_models", "validate_models", "UncertaintyOptions",
+           "model_weights", "weights_document"]
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,7 @@ class FittedModel:
     fit_sim: float | None
     verdict: str
     files: tuple
+    refit: object = None  # the fitting function, for refits on single logs
 
 
 @dataclass(frozen=True)
@@ -185,7 +187,7 @@ def identify(dataset, *, options=None):
         except InputError as exc:
             raise type(exc)(f"{label} model from {', '.join(files(kind))}: {exc}") from None
         f1, fs, verdict = _validate(result, data)
-        fitted.append(FittedModel(key, label, result, f1, fs, verdict, files(kind)))
+        fitted.append(FittedModel(key, label, result, f1, fs, verdict, files(kind), fit))
 
     if "balance" in kinds:
         na, nb, nc, nk = o.armax
@@ -270,3 +272,84 @@ def validate_models(models, dataset, *, detrend="constant"):
         rows.append({"model": key, "N": data.N, "fit_1step": f1, "fit_simulation": fs,
                      "residuals": resid(model, data).verdict})
     return rows
+
+
+@dataclass(frozen=True)
+class UncertaintyOptions:
+    """Options of the uncertainty stage (see :mod:`sysid.uncertainty`).
+
+    Attributes
+    ----------
+    order : {1, 2, 3}
+    domain : {"continuous", "discrete"}
+    kind : {"multiplicative", "additive"}
+    confidence : float
+    n_samples : int
+    seed : int
+    refits : bool
+        Also fit every model on each log separately (when there are several logs of its kind
+        with at least ``min_refit_samples`` used samples each).
+    min_refit_samples : int
+    """
+
+    order: int = 2
+    domain: str = "continuous"
+    kind: str = "multiplicative"
+    confidence: float = 0.95
+    n_samples: int = 200
+    seed: int = 0
+    refits: bool = True
+    min_refit_samples: int = 2000
+
+    def to_dict(self):
+        return dict(order=self.order, domain=self.domain, kind=self.kind, confidence=self.confidence,
+                    n_samples=self.n_samples, seed=self.seed, refits=self.refits,
+                    min_refit_samples=self.min_refit_samples)
+
+
+def model_weights(ident, dataset, *, options=None):
+    """Uncertainty weights of every identified model.
+
+    Returns
+    -------
+    dict
+        ``key -> (UncertaintyWeight, errors, n_refits)`` with keys ``tilt``, ``wheel``,
+        ``theta1_u1``, ``theta2_u2``, ``psi_theta1``, ``psi_theta2``.
+    """
+    from .uncertainty import uncertainty
+
+    o = options or UncertaintyOptions()
+    out = {}
+    for f in ident.fitted:
+        ins, outp, kind = _SIGNALS[f.key]
+        refits = []
+        if o.refits and len(f.files) > 1:
+            for path in f.files:
+                data = dataset.select(inputs=ins, outputs=outp, experiment=kind, source=path)
+                if data.N < o.min_refit_samples:
+                    continue
+                if ident.options.detrend != "none":
+                    data = data.detrend(ident.options.detrend)
+                try:
+                    refits.append(f.refit(data))
+                except InputError:
+                    continue  # a log too poor to fit alone does not enter the spread
+        inputs = [0, 1] if f.key == "psi" else [0]
+        for i in inputs:
+            key = {"psi": ("psi_theta1", "psi_theta2")[i]}.get(f.key, f.key)
+            w, errs = uncertainty(f.result, refits=refits, order=o.order, domain=o.domain, kind=o.kind,
+                                  confidence=o.confidence, n_samples=o.n_samples, seed=o.seed, input=i)
+            out[key] = (w, errs, len(refits))
+    return out
+
+
+def weights_document(weights, options):
+    """The uncertainty.json document, keyed like models.json."""
+    models = {}
+    for key, (w, _, _) in weights.items():
+        d = w.to_dict()
+        if key in ("tilt", "wheel"):
+            models[key] = d
+        else:
+            models.setdefault("yaw", {})[key] = d
+    return {"models": models, "options": options.to_dict()}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
@@ -32,8 +33,9 @@ def write_results(out_dir, files):
     ----------
     out_dir : str or Path
         Created if needed (only once everything is serialised).
-    files : dict of str -> dict or str
-        File name -> JSON-able object (written as JSON) or text.
+    files : dict of str -> dict, str or matplotlib Figure
+        File name (may contain a sub-folder) -> JSON-able object (written as JSON), text, or a
+        figure (written as PNG).
 
     Returns
     -------
@@ -44,17 +46,29 @@ def write_results(out_dir, files):
     payload = {}
     for name, content in files.items():
         if isinstance(content, str):
-            payload[name] = content
+            payload[name] = content.encode("utf-8")
+        elif hasattr(content, "savefig"):
+            buf = io.BytesIO()
+            content.savefig(buf, format="png", dpi=110)
+            _close(content)
+            payload[name] = buf.getvalue()
         else:
-            payload[name] = json.dumps(to_jsonable(content), indent=2, allow_nan=False) + "\n"
+            payload[name] = (json.dumps(to_jsonable(content), indent=2, allow_nan=False) + "\n").encode("utf-8")
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, text in payload.items():
+    for name, data in payload.items():
         target = out_dir / name
-        fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=f".{name}.", suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
         os.chmod(tmp, 0o644)
         os.replace(tmp, target)
         written.append(target)
     return written
+
+
+def _close(fig):
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)

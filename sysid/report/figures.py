@@ -1,0 +1,49 @@
+"""Figures (matplotlib, non-interactive backend when saving files)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["plot_uncertainty"]
+
+
+def plot_uncertainty(weight, errors, *, title="", ax=None, max_lines=60):
+    """Relative (or additive) model errors, their envelope and |W| over frequency.
+
+    Parameters
+    ----------
+    weight : UncertaintyWeight
+    errors : ndarray (n_models, n_freq)
+        From :func:`sysid.uncertainty.uncertainty`.
+    title : str
+    ax : matplotlib Axes, optional
+    max_lines : int
+        At most this many individual error curves are drawn.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib
+
+    if ax is None:
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(7, 4.2))
+    else:
+        fig = ax.figure
+    w = weight.frequencies
+    step = max(1, len(errors) // max_lines)
+    for i, e in enumerate(errors[::step]):
+        ax.loglog(w, np.maximum(e, 1e-12), color="0.75", lw=0.6, label="model errors" if i == 0 else None)
+    ax.loglog(w, weight.envelope, color="C0", lw=1.8, label=f"envelope ({weight.confidence:g} quantile)")
+    ax.loglog(w, weight.magnitude(w), color="C3", lw=1.8, ls="--",
+              label=f"|W| ({weight.domain}, order {weight.order})")
+    ax.set_xlabel("frequency [rad/s]")
+    ax.set_ylabel("|G - G0| / |G0|" if weight.kind == "multiplicative" else "|G - G0|")
+    ax.set_title(title or f"{weight.kind} uncertainty")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,115 @@
+"""Uncertainty weights: stable, minimum phase, covering, and covering the truth on synthetic data."""
+
+import json
+
+import numpy as np
+import pytest
+
+import sysid
+from sysid.cli import identify_main
+from sysid.sim import SAMPLE_FAULTS, ExperimentConfig, simulate
+from sysid.sim.generators import closed_loop_first_order, closed_loop_poly
+from sysid.uncertainty import envelope, fit_weight, nominal_response, uncertainty
+from truths import BJ_B, BJ_C, BJ_CONTROLLER, BJ_D, BJ_F
+
+
+def bj_fit(seed, n):
+    d, _ = closed_loop_poly(B=BJ_B, F=BJ_F, C=BJ_C, D=BJ_D, controller=BJ_CONTROLLER, N=n, noise_std=0.1, seed=seed)
+    return sysid.bj(d, nb=3, nc=3, nd=3, nf=7, nk=1)
+
+
+def true_relative_error(result, omega):
+    G0 = nominal_response(result, omega)
+    Gt = sysid.PolynomialModel(B=BJ_B, F=BJ_F, Ts=0.005).freqresp(omega)["response"]
+    return np.abs(Gt - G0) / np.abs(G0)
+
+
+def test_truth_lies_in_the_covered_set_in_most_runs():
+    covered = []
+    for seed in range(10):
+        r = bj_fit(200 + seed, 12000)
+        w, _ = uncertainty(r, order=2, confidence=0.95, seed=seed)
+        band = w.frequencies < 0.8 * np.pi / 0.005  # the PRBS excites the whole band; keep off Nyquist
+        rel = true_relative_error(r, w.frequencies)
+        covered.append(np.mean(rel[band] <= w.magnitude(w.frequencies)[band]))
+    assert sum(c >= 0.95 for c in covered) >= 8, covered
+
+
+@pytest.mark.parametrize("order", [1, 2, 3])
+@pytest.mark.parametrize("domain", ["continuous", "discrete"])
+def test_weights_are_stable_minimum_phase_and_cover_every_grid_point(order, domain):
+    r = bj_fit(1, 8000)
+    w, errs = uncertainty(r, order=order, domain=domain)
+    assert w.order == order and len(w.poles()) == order
+    if domain == "continuous":
+        assert np.all(w.poles().real < 0) and np.all(w.zeros().real < 0)
+    else:
+        assert np.all(np.abs(w.poles()) < 1) and np.all(np.abs(w.zeros()) < 1)
+    mag = w.magnitude(w.frequencies)
+    assert np.all(mag >= w.envelope)
+    assert w.tightness_max >= 1.0 and w.tightness_median >= 1.0
+    # the envelope is the stated quantile of the sampled errors
+    np.testing.assert_allclose(w.envelope, np.quantile(errs, 0.95, axis=0))
+    sys = w.to_control()
+    assert (sys.dt == 0.005) if domain == "discrete" else (sys.dt == 0)
+
+
+def test_more_data_gives_a_smaller_weight():
+    small = uncertainty(bj_fit(3, 6000), order=2)[0]
+    large = uncertainty(bj_fit(3, 60000), order=2)[0]
+    w = small.frequencies
+    assert np.median(large.magnitude(w)) < 0.6 * np.median(small.magnitude(w))  # ~ 1/sqrt(10) expected
+
+
+def test_refits_enter_the_envelope():
+    r = bj_fit(4, 8000)
+    others = [bj_fit(5, 8000), bj_fit(6, 8000)]
+    w, errs = uncertainty(r, refits=others, order=2)
+    G0 = nominal_response(r, w.frequencies)
+    for o in others:
+        assert np.all(np.abs(nominal_response(o, w.frequencies) - G0) / np.abs(G0) <= w.envelope + 1e-15)
+    assert w.n_refits == 2 and errs.shape[0] == 202
+
+
+def test_additive_weight_covers_absolute_errors():
+    r = bj_fit(7, 8000)
+    w, errs = uncertainty(r, kind="additive")
+    G0 = nominal_response(r, w.frequencies)
+    env, _ = envelope(G0, [nominal_response(r, w.frequencies)], kind="additive")
+    assert np.all(env == 0)
+    assert w.kind == "additive" and np.all(w.magnitude(w.frequencies) >= w.envelope)
+
+
+def test_process_model_weight_for_each_input():
+    d, _ = closed_loop_first_order(K=[-0.2004, 0.2009], T=[0.0119, 0.0119], noise_std=0.01, N=4000, seed=3)
+    r = sysid.process_model(d)
+    w0, _ = uncertainty(r, input=0)
+    w1, _ = uncertainty(r, input=1)
+    assert w0.magnitude([1.0])[0] < 0.1 and w1.magnitude([1.0])[0] < 0.1
+
+
+def test_fit_weight_checks_options():
+    w = np.geomspace(0.1, 600, 50)
+    with pytest.raises(sysid.InputError, match="order must be 1, 2 or 3"):
+        fit_weight(w, np.ones(50), order=4)
+    with pytest.raises(sysid.OptionError, match="domain must be one of"):
+        fit_weight(w, np.ones(50), domain="laplace")
+    # a known first-order envelope is met almost exactly
+    env = 0.1 * np.abs((1j * w / 5 + 1) / (1j * w / 50 + 1))
+    fw = fit_weight(w, env, order=1)
+    assert fw.tightness_max < 1.05
+
+
+def test_identify_writes_uncertainty_json(tmp_path, capsys):
+    bal = simulate(ExperimentConfig(seconds=30, link=SAMPLE_FAULTS), seed=21).write(tmp_path / "b.csv")
+    out = tmp_path / "out"
+    assert identify_main([str(bal), "--out", str(out)]) == 0
+    assert "uncertainty weights:" in capsys.readouterr().out
+    doc = json.loads((out / "uncertainty.json").read_text())
+    for key in ("tilt", "wheel"):
+        m = doc["models"][key]
+        for field in ("numerator", "denominator", "domain", "order", "frequencies", "envelope", "confidence"):
+            assert field in m
+        assert m["domain"] == "continuous" and m["order"] == 2 and len(m["frequencies"]) == len(m["envelope"])
+        assert max(m["frequencies"]) <= np.pi / 0.005
+    assert (out / "figures" / "uncertainty_tilt.png").stat().st_size > 1000
