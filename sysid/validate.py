@@ -169,9 +169,9 @@ def resid(model, data, *, max_lag=25, alpha=0.01):
     outside_xc = int(np.sum(np.abs(past) > bound))
     independent = outside_xc <= max(1, int(0.02 * past.size))
     parts = []
-    parts.append("white" if white else f"not white (Ljung-Box p = {p:.2g}, {outside_ac}/{max_lag} lags outside)")
-    parts.append("uncorrelated with past inputs" if independent
-                 else f"correlated with past inputs ({outside_xc} lags outside the 99 % bound)")
+    parts.append("white" if white else f"not white (Ljung-Box p={p:.1g}, {outside_ac}/{max_lag} lags out)")
+    parts.append("independent of past input" if independent
+                 else f"correlated with past input ({outside_xc}/{past.size} lags out)")
     verdict = ("pass: " if white and independent else "fail: ") + ", ".join(parts)
     return ResidResult(np.arange(max_lag + 1), ac, np.arange(-max_lag, max_lag + 1), xc, float(bound), p,
                        bool(white), bool(independent), verdict, N)

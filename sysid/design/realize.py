@@ -1,0 +1,62 @@
+"""State-space realisations of identified polynomial models in the paper's forms (1) and (2).
+
+``x(k+1) = A x(k) + B u(k) + J v(k)``, ``y(k) = C x(k) + H v(k)``, ``v`` white with variance
+``Dv`` (the paper: ``Dv = 1``, ``H = 1`` after scaling).  The realisation is the observer
+canonical innovations form of :meth:`sysid.models.PolynomialModel.innovations_form`, of order
+``max(deg A F D, deg B D, deg C F)``: 9 for the paper's ARMAX(7,7,7,3), 10 for its
+BJ(3,3,3,7,1) (the paper's 6 wheel states come from a reduction, see
+:func:`sysid.design.balanced_reduction`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Realization", "realize"]
+
+
+@dataclass(frozen=True)
+class Realization:
+    """``(A, B, C, J, H)`` of form (1)/(2) with the innovation variance ``Dv``."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    J: np.ndarray
+    H: float
+    Dv: float
+    Ts: float
+
+    @property
+    def order(self):
+        return self.A.shape[0]
+
+    def to_control(self):
+        """``control.StateSpace`` from ``[u, v]`` to ``y``."""
+        import control
+
+        return control.ss(self.A, np.hstack((self.B, self.J)), self.C, np.array([[0.0, self.H]]), self.Ts)
+
+
+def realize(model, *, unit_noise=True):
+    """Form (1)/(2) of a :class:`~sysid.models.PolynomialModel`.
+
+    Parameters
+    ----------
+    model : PolynomialModel
+    unit_noise : bool
+        Scale ``v`` to unit variance (``Dv = 1``, ``J`` and ``H`` carry the noise level,
+        ``H = sqrt(lambda)``) as the paper does; otherwise ``H = 1`` and ``Dv = lambda``.
+
+    Returns
+    -------
+    Realization
+    """
+    A, B, C, K = model.innovations_form()
+    lam = float(model.noise_variance)
+    if unit_noise:
+        s = np.sqrt(lam)
+        return Realization(A, B, C, K * s, s, 1.0, model.Ts)
+    return Realization(A, B, C, K, 1.0, lam, model.Ts)

@@ -1,0 +1,87 @@
+"""Design building blocks: realisations, discrete balanced reduction, LQR and Kalman Riccati equations."""
+
+import control
+import numpy as np
+import pytest
+
+import sysid
+from sysid.design import balanced_reduction, dlqr, hankel_singular_values, kalman_current, realize
+from truths import ARMAX_A, ARMAX_B, ARMAX_C, BJ_B, BJ_C, BJ_D, BJ_F
+
+TS = 0.005
+
+
+def freq(A, B, C, D, w, Ts=TS):
+    z = np.exp(1j * w * Ts)
+    n = A.shape[0]
+    return np.array([(C @ np.linalg.solve(zz * np.eye(n) - A, B) + D)[0, 0] for zz in z])
+
+
+def random_stable(n, seed):
+    rng = np.random.default_rng(seed)
+    poles = rng.uniform(0.2, 0.97, n) * np.exp(1j * rng.uniform(0, 0.3, n))
+    A = np.diag(poles.real)
+    for i in range(0, n - 1, 2):  # some complex pairs
+        A[i, i + 1], A[i + 1, i] = poles[i].imag, -poles[i].imag
+    Tm = rng.standard_normal((n, n))
+    A = Tm @ A @ np.linalg.inv(Tm)
+    return A, rng.standard_normal((n, 1)), rng.standard_normal((1, n)), np.zeros((1, 1))
+
+
+def test_realizations_have_the_paper_orders():
+    tilt = realize(sysid.PolynomialModel(A=ARMAX_A, B=ARMAX_B, C=ARMAX_C, Ts=TS, noise_variance=0.01))
+    assert tilt.order == 9 and tilt.Dv == 1.0 and tilt.H == pytest.approx(0.1)
+    wheel = realize(sysid.PolynomialModel(B=BJ_B, C=BJ_C, D=BJ_D, F=BJ_F, Ts=TS, noise_variance=0.01))
+    assert wheel.order == 10
+    # the realisation has the model's plant frequency response
+    m = sysid.PolynomialModel(B=BJ_B, C=BJ_C, D=BJ_D, F=BJ_F, Ts=TS)
+    w = np.array([0.5, 20.0, 300.0])
+    np.testing.assert_allclose(freq(wheel.A, wheel.B, wheel.C, np.zeros((1, 1)), w), m.freqresp(w)["response"],
+                               rtol=1e-8)
+
+
+@pytest.mark.parametrize("method", ["matchdc", "truncate"])
+def test_discrete_balanced_reduction_meets_the_error_bound(method):
+    A, B, C, D = random_stable(10, 1)
+    red = balanced_reduction(A, B, C, D, 4, Ts=TS, method=method)
+    w = np.linspace(1e-3, np.pi / TS, 400)
+    err = np.abs(freq(A, B, C, D, w) - freq(red.A, red.B, red.C, red.D, w)).max()
+    assert err <= red.error_bound * (1 + 1e-6)
+    assert np.all(np.abs(np.linalg.eigvals(red.A)) < 1)
+    np.testing.assert_allclose(red.hsv, hankel_singular_values(A, B, C), rtol=1e-8)
+    dc_full = (C @ np.linalg.solve(np.eye(10) - A, B) + D)[0, 0]
+    dc_red = (red.C @ np.linalg.solve(np.eye(4) - red.A, red.B) + red.D)[0, 0]
+    if method == "matchdc":
+        assert dc_red == pytest.approx(dc_full, rel=1e-9)
+
+
+def test_reduction_keeps_unstable_modes_and_the_paper_wheel_order():
+    tilt = realize(sysid.PolynomialModel(A=ARMAX_A, B=ARMAX_B, C=ARMAX_C, Ts=TS))
+    red = balanced_reduction(tilt.A, tilt.B, tilt.C, np.zeros((1, 1)), 5, Ts=TS)
+    assert red.n_unstable == 1
+    assert np.abs(np.linalg.eigvals(red.A)).max() == pytest.approx(1.04, abs=1e-9)
+    wheel = realize(sysid.PolynomialModel(B=BJ_B, C=BJ_C, D=BJ_D, F=BJ_F, Ts=TS))
+    red6 = balanced_reduction(wheel.A, wheel.B, wheel.C, np.zeros((1, 1)), 6, Ts=TS)
+    assert red6.order == 6
+
+
+def test_lqr_satisfies_its_riccati_equation_and_matches_python_control():
+    A, B, C, _ = random_stable(5, 3)
+    A = A * 1.05  # make it unstable: the regulator must stabilise it
+    Q, R = C.T @ C + 1e-3 * np.eye(5), np.array([[3.0]])
+    g = dlqr(A, B, Q, R)
+    assert np.abs(g.riccati_residual(A, B, Q, R)).max() < 1e-8 * np.abs(g.P).max()
+    assert np.all(np.abs(g.poles) < 1)
+    K_ctrl, _, _ = control.dlqr(A, B, Q, R)
+    np.testing.assert_allclose(g.K, K_ctrl, rtol=1e-8)
+
+
+def test_current_estimate_kalman_filter_equations_11_12():
+    tilt = realize(sysid.PolynomialModel(A=ARMAX_A, B=ARMAX_B, C=ARMAX_C, Ts=TS, noise_variance=0.01))
+    Qw = tilt.J @ tilt.J.T * tilt.Dv
+    kf = kalman_current(tilt.A, tilt.C, Qw, 1e-5)
+    r11, r12 = kf.residuals(tilt.A, tilt.C, Qw, 1e-5)
+    assert np.abs(r11).max() < 1e-8 * np.abs(kf.D).max() and np.abs(r12).max() < 1e-8 * np.abs(kf.D).max()
+    # the estimation-error dynamics of form (10) are stable
+    err_dyn = (np.eye(9) - kf.L @ tilt.C) @ tilt.A
+    assert np.abs(np.linalg.eigvals(err_dyn)).max() < 1
