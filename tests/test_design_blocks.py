@@ -85,3 +85,52 @@ def test_current_estimate_kalman_filter_equations_11_12():
     # the estimation-error dynamics of form (10) are stable
     err_dyn = (np.eye(9) - kf.L @ tilt.C) @ tilt.A
     assert np.abs(np.linalg.eigvals(err_dyn)).max() < 1
+
+
+def simulate_tilt_loop(loop, r, n):
+    """Eqs. (1), (9), (10) step by step on the nominal plant (no noise): phi_dot for a reference r."""
+    A, B, C, K, Ki, L, T0 = loop.A, loop.B, loop.C, loop.K, loop.K_i, loop.L, loop.T0
+    x = np.zeros(A.shape[0])
+    xh = np.zeros(A.shape[0])
+    xi = 0.0
+    out = np.empty(n)
+    for k in range(n):
+        out[k] = (C @ x)[0]
+        u = Ki * xi - (K @ xh)[0]
+        xi = xi + T0 * (r[k] - (C @ xh)[0])
+        x_next = A @ x + B[:, 0] * u
+        xh = A @ xh + B[:, 0] * u + L[:, 0] * ((C @ x_next)[0] - (C @ B)[0, 0] * u - (C @ A @ xh)[0])
+        x = x_next
+    return out
+
+
+def test_tilt_loop_13_is_stable_tracks_and_matches_eqs_9_10():
+    from sysid.design import design_tilt_loop
+
+    model = sysid.PolynomialModel(A=ARMAX_A, B=ARMAX_B, C=ARMAX_C, Ts=TS, noise_variance=0.01)
+    loop = design_tilt_loop(model)
+    assert np.abs(loop.closed_loop_poles()).max() < 1
+    # integral action: unit DC gain from r_phidot to phi_dot
+    dc = (loop.C_cl @ np.linalg.solve(np.eye(len(loop.A_cl)) - loop.A_cl, loop.G_cl))[0, 0]
+    assert dc == pytest.approx(1.0, rel=1e-9)
+    # the closed-loop state-space (13) equals the step-by-step control law (9) and filter (10)
+    rng = np.random.default_rng(0)
+    r = rng.standard_normal(400)
+    y_loop = simulate_tilt_loop(loop, r, 400)
+    x = np.zeros(len(loop.A_cl))
+    y_ss = np.empty(400)
+    for k in range(400):
+        y_ss[k] = (loop.C_cl @ x)[0]
+        x = loop.A_cl @ x + loop.G_cl[:, 0] * r[k]
+    np.testing.assert_allclose(y_ss, y_loop, atol=1e-9 * np.abs(y_loop).max())
+    # (14): two states, same DC gain, small low-frequency error (reported)
+    red = loop.reduced
+    assert red.order == 2
+    dc2 = (red.C @ np.linalg.solve(np.eye(2) - red.A, red.B) + red.D)[0, 0]
+    assert dc2 == pytest.approx(1.0, rel=1e-9)
+    w = np.geomspace(1e-2, 1.0, 30)
+    full = loop.closed_loop_response(w)
+    approx = freq(red.A, red.B, red.C, red.D, w)
+    assert np.max(np.abs(approx - full) / np.abs(full)) < 0.05
+    assert loop.reduction_error >= np.max(np.abs(approx - full) / np.abs(full)) - 1e-12
+    assert loop.K.shape == (1, 9)
