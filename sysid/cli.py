@@ -80,6 +80,50 @@ def _cmd_identify(args, out):
             fig = plot_uncertainty(w, errs, title=f"{key}: {w.kind} uncertainty")
             files[f"figures/uncertainty_{key}.png"] = fig
         files["uncertainty.json"] = weights_document(weights, uopts)
+    if not args.no_design:
+        from .identify import load_models_from_identification
+
+        _design_into(load_models_from_identification(ident), args, files, out)
+    for path in write_results(args.out, files):
+        print(f"wrote {path}", file=out)
+    return 0
+
+
+def _design_into(models, args, files, out):
+    """Run the cascade design; a design that cannot be made is reported, not fatal for identify."""
+    from .design.cascade import design_cascade
+
+    print("", file=out)
+    if "tilt" not in models or "wheel" not in models:
+        print("design: skipped (no tilt and wheel models: the cascade needs balance logs)", file=out)
+        return
+    try:
+        cas = design_cascade(models, preset=args.preset)
+    except InputError as exc:
+        print(f"design: not possible with these models ({exc})", file=out)
+        return
+    print(f"controller design (preset {cas.preset}):", file=out)
+    print(f"  K_phidot_i = {cas.tilt.K_i:.4g}, |K_phidot| = {float(abs(cas.tilt.K).max()):.4g}; "
+          f"K_thetadot_i = {cas.K_thetadot_i:.4g}, |K_thetadot| = {float(abs(cas.K_thetadot).max()):.4g}", file=out)
+    print(f"  reduced phi_dot loop (14): {cas.tilt.reduced.order} states, largest relative error "
+          f"{cas.tilt.reduction_error:.3g} below {cas.tilt.error_band:.3g} rad/s", file=out)
+    for name, poles in cas.closed_loop_poles().items():
+        print(f"  {name}: largest pole modulus {abs(poles).max():.6f}", file=out)
+    for note in cas.notes:
+        print(f"  note: {note}", file=out)
+    files["controller.json"] = cas.to_dict()
+
+
+def _cmd_design(args, out):
+    from .identify import load_models
+
+    models = load_models(args.models)
+    if "tilt" not in models or "wheel" not in models:
+        raise InputError(f"{args.models}: no tilt and wheel models (they come from balance logs): no design")
+    files = {}
+    _design_into(models, args, files, out)
+    if not files:
+        return 1
     for path in write_results(args.out, files):
         print(f"wrote {path}", file=out)
     return 0
@@ -124,6 +168,8 @@ def _add_fit_args(p):
     p.add_argument("--focus", choices=("prediction", "simulation"), default="prediction")
     p.add_argument("--verbose", action="store_true", help="print the search progress on stderr")
     p.add_argument("--no-uncertainty", action="store_true", help="skip the uncertainty weights")
+    p.add_argument("--no-design", action="store_true", help="skip the controller design")
+    p.add_argument("--preset", choices=("paper",), default="paper", help="weights of the cascade design")
     p.add_argument("--uncertainty", choices=("multiplicative", "additive"), default="multiplicative",
                    help="form of the uncertainty weights (default multiplicative)")
     p.add_argument("--weight-order", type=int, choices=(1, 2, 3), default=2, help="order of the weights (default 2)")
@@ -173,6 +219,11 @@ def build_parser():
     _add_ingest_args(p)
     p.add_argument("--out", metavar="DIR", help="also write DIR/ingest.json")
     p.set_defaults(func=_cmd_inspect)
+    p = sub.add_parser("design", help="design the cascade controller from a models.json")
+    p.add_argument("models", help="models.json written by identify")
+    p.add_argument("--preset", choices=("paper",), default="paper", help="weights of the cascade design")
+    p.add_argument("--out", default="sysid-out", metavar="DIR", help="output folder (default sysid-out)")
+    p.set_defaults(func=_cmd_design)
     p = sub.add_parser("validate", help="fit % and residual tests of saved models on (new) logs")
     p.add_argument("models", help="models.json written by identify")
     _add_ingest_args(p)

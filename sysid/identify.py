@@ -25,7 +25,8 @@ from .estimate import PEMOptions, armax, bj, process_model
 from .models import PolynomialModel, ProcessModel
 from .validate import compare, resid
 
-__all__ = ["IdentifyOptions", "Identification", "identify", "load_models", "validate_models", "UncertaintyOptions",
+__all__ = ["IdentifyOptions", "Identification", "identify", "load_models", "load_models_from_identification",
+           "validate_models", "UncertaintyOptions",
            "model_weights", "weights_document"]
 
 
@@ -209,6 +210,11 @@ def identify(dataset, *, options=None):
     else:
         skipped += [("yaw", "no yaw logs")]
     return Identification(dataset.Ts, tuple(fitted), tuple(skipped), o)
+
+
+def load_models_from_identification(ident):
+    """The model objects of an :class:`Identification`, keyed as :func:`load_models` keys them."""
+    return {f.key: f.result.model for f in ident.fitted}
 
 
 def load_models(path):

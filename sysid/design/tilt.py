@@ -90,6 +90,38 @@ def _freq(A, B, C, D, omega, Ts):
     return np.array([(C @ np.linalg.solve(zz * np.eye(n) - A, B))[0, 0] + np.asarray(D).ravel()[0] for zz in z])
 
 
+def integral_lqg(A, B, C, J, T0, *, q_integral, q_output, r, kf_rv, Dv=1.0):
+    """LQR with integral action on the output plus a current-estimate Kalman filter, and the closed loop.
+
+    Plant ``x+ = A x + B w + J v``, ``y = C x`` (no feedthrough); control ``w = K_i x_i - K x_hat``,
+    ``x_i+ = x_i + T0 (r - C x_hat)``.  Used for both loops of the cascade (eqs. (3)-(13) and
+    (15)-(18)).
+
+    Returns
+    -------
+    K, K_i, L, A_cl, G_cl, C_cl
+    """
+    n = A.shape[0]
+    Abar = np.block([[np.ones((1, 1)), -T0 * C], [np.zeros((n, 1)), A]])
+    Bbar = np.vstack((np.zeros((1, 1)), B))
+    Q = np.zeros((n + 1, n + 1))
+    Q[0, 0] = q_integral
+    Q[1:, 1:] = q_output * C.T @ C
+    g = dlqr(Abar, Bbar, Q, np.array([[r]]))
+    K_i, K = -g.K[0, 0], g.K[:, 1:]
+    kf = kalman_current(A, C, J @ J.T * Dv, kf_rv)
+    L = kf.L
+    LCA = L @ C @ A
+    A_cl = np.block([
+        [np.ones((1, 1)), np.zeros((1, n)), -T0 * C],
+        [B * K_i, A, -B @ K],
+        [B * K_i, LCA, A - B @ K - LCA],
+    ])
+    G_cl = np.vstack(([[T0]], np.zeros((2 * n, 1))))
+    C_cl = np.hstack((np.zeros((1, 1)), C, np.zeros((1, n))))
+    return K, float(K_i), L, A_cl, G_cl, C_cl
+
+
 def design_tilt_loop(tilt_model, *, q_integral=4000.0, q_output=2.0, r=3.0, kf_rv=1e-5, reduced_order=2,
                      error_band=None):
     """Design LQR_phidot + KF_phidot on an identified tilt model and reduce the loop to (14).
@@ -114,31 +146,20 @@ def design_tilt_loop(tilt_model, *, q_integral=4000.0, q_output=2.0, r=3.0, kf_r
     rz = realize(tilt_model)
     A, B, C, J = rz.A, rz.B, rz.C, rz.J
     T0 = tilt_model.Ts
-    n = A.shape[0]
-    Abar = np.block([[np.ones((1, 1)), -T0 * C], [np.zeros((n, 1)), A]])
-    Bbar = np.vstack((np.zeros((1, 1)), B))
-    Q = np.zeros((n + 1, n + 1))
-    Q[0, 0] = q_integral
-    Q[1:, 1:] = q_output * C.T @ C
-    g = dlqr(Abar, Bbar, Q, np.array([[r]]))
-    K_i, K = -g.K[0, 0], g.K[:, 1:]
-    kf = kalman_current(A, C, J @ J.T * rz.Dv, kf_rv)
-    L = kf.L
-    LCA = L @ C @ A
-    A_cl = np.block([
-        [np.ones((1, 1)), np.zeros((1, n)), -T0 * C],
-        [B * K_i, A, -B @ K],
-        [B * K_i, LCA, A - B @ K - LCA],
-    ])
-    G_cl = np.vstack(([[T0]], np.zeros((2 * n, 1))))
-    C_cl = np.hstack((np.zeros((1, 1)), C, np.zeros((1, n))))
+    K, K_i, L, A_cl, G_cl, C_cl = integral_lqg(A, B, C, J, T0, q_integral=q_integral, q_output=q_output, r=r,
+                                               kf_rv=kf_rv, Dv=rz.Dv)
     if np.abs(np.linalg.eigvals(A_cl)).max() >= 1:
         raise InputError("LQR_phidot + KF_phidot do not stabilise the tilt model: check the model and weights")
     red = balanced_reduction(A_cl, G_cl, C_cl, np.zeros((1, 1)), reduced_order, Ts=T0, method="matchdc")
     band = error_band or 0.1 * np.pi / T0
-    w = np.geomspace(1e-3, band, 200)
-    full = _freq(A_cl, G_cl, C_cl, 0.0, w, T0)
-    approx = _freq(red.A, red.B, red.C, red.D, w, T0)
-    err = float(np.max(np.abs(approx - full) / np.maximum(np.abs(full), 1e-12)))
-    return TiltLoop(A, B, C, J, K, float(K_i), L, A_cl, G_cl, C_cl, red, err, float(band), T0,
+    err = reduction_error(A_cl, G_cl, C_cl, red, T0, band)
+    return TiltLoop(A, B, C, J, K, K_i, L, A_cl, G_cl, C_cl, red, err, float(band), T0,
                     {"q_integral": q_integral, "q_output": q_output, "r": r, "kf_rv": kf_rv})
+
+
+def reduction_error(A, B, C, red, T0, band):
+    """Largest relative error of a reduced model against the full one on 1e-3 .. ``band`` rad/s."""
+    w = np.geomspace(1e-3, band, 200)
+    full = _freq(A, B, C, 0.0, w, T0)
+    approx = _freq(red.A, red.B, red.C, red.D, w, T0)
+    return float(np.max(np.abs(approx - full) / np.maximum(np.abs(full), 1e-12)))

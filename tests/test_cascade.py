@@ -1,0 +1,173 @@
+"""The full cascade on known models: stability, zero static error, export equals the step-by-step controller."""
+
+import json
+
+import numpy as np
+import pytest
+
+import sysid
+from sysid.design import realize
+from sysid.design.cascade import CONTROLLER_INPUTS, CascadeOptions, design_cascade
+from truths import ARMAX_A, ARMAX_B, ARMAX_C, BJ_B, BJ_C, BJ_D, BJ_F
+
+TS = 0.005
+TILT = sysid.PolynomialModel(A=ARMAX_A, B=ARMAX_B, C=ARMAX_C, Ts=TS, noise_variance=0.01)
+WHEEL = sysid.PolynomialModel(B=BJ_B, C=BJ_C, D=BJ_D, F=BJ_F, Ts=TS, noise_variance=0.01)
+# yaw: psi_dot from the wheel rates (the paper's (19) numbers)
+PSI = sysid.ProcessModel(K=(-0.2004, 0.2009), T=(0.0119, 0.0119), delay=(0.0, 0.0), Ts=TS,
+                         input_names=("theta1_dot", "theta2_dot"), output_name="psi_dot")
+MOTOR = 8.6, 0.13  # u_i -> theta_i_dot, K/(Tp+1)
+
+
+def forward_plant():
+    """Nominal forward-backward plant u -> [theta, theta_dot, phi_dot] as one discrete state space."""
+    t, w = realize(TILT), realize(WHEEL)
+    nt, nw = t.order, w.order
+    A = np.zeros((nt + nw + 1, nt + nw + 1))
+    A[:nt, :nt] = t.A
+    A[nt:nt + nw, :nt] = w.B @ t.C
+    A[nt:nt + nw, nt:nt + nw] = w.A
+    A[-1, -1] = 1.0
+    A[-1, nt:nt + nw] = TS * w.C  # theta+ = theta + T0 theta_dot
+    B = np.zeros((nt + nw + 1, 1))
+    B[:nt] = t.B
+    C = np.zeros((3, nt + nw + 1))
+    C[0, -1] = 1.0
+    C[1, nt:nt + nw] = w.C
+    C[2, :nt] = t.C
+    return A, B, C
+
+
+def forward_cascade():
+    return design_cascade({"tilt": TILT, "wheel": WHEEL})
+
+
+def closed_loop(cas):
+    """Plant + exported controller (forward channel), r_theta -> theta."""
+    Ap, Bp, Cp = forward_plant()
+    Ac, Bc, Cc, Dc = cas.state_space()
+    idx = [CONTROLLER_INPUTS.index(n) for n in ("theta", "theta_dot", "phi_dot")]
+    i1, i2 = CONTROLLER_INPUTS.index("theta1_dot"), CONTROLLER_INPUTS.index("theta2_dot")
+    # the wheel rates equal theta_dot on the forward channel
+    Bmeas = Bc[:, idx].copy()
+    Bmeas[:, 1] += Bc[:, i1] + Bc[:, i2]
+    Dmeas = Dc[:, idx].copy()
+    Dmeas[:, 1] += Dc[:, i1] + Dc[:, i2]
+    ucol = 0.5 * (Cc[0] + Cc[1])
+    udir = 0.5 * (Dmeas[0] + Dmeas[1])
+    n_p, n_c = Ap.shape[0], Ac.shape[0]
+    A = np.block([[Ap + Bp @ udir[None, :] @ Cp, Bp @ ucol[None, :]], [Bmeas @ Cp, Ac]])
+    B = np.vstack((Bp * 0.5 * (Dc[0, 0] + Dc[1, 0]), Bc[:, [0]]))
+    C = np.hstack((Cp[[0]], np.zeros((1, n_c))))
+    return A, B, C
+
+
+@pytest.fixture(scope="module")
+def cascade():
+    return design_cascade({"tilt": TILT, "wheel": WHEEL, "psi": PSI})
+
+
+def test_every_loop_is_stable(cascade):
+    for name, poles in cascade.closed_loop_poles().items():
+        assert np.abs(poles).max() < 1, name
+    # the whole forward-backward loop: nominal plant closed by the exported controller
+    A, _, _ = closed_loop(forward_cascade())
+    assert np.abs(np.linalg.eigvals(A)).max() < 1
+
+
+def test_zero_static_error_for_a_wheel_angle_step():
+    A, B, C = closed_loop(forward_cascade())
+    dc = (C @ np.linalg.solve(np.eye(len(A)) - A, B))[0, 0]
+    assert dc == pytest.approx(1.0, rel=1e-6)  # theta follows r_theta without static error
+
+
+def yaw_run(cascade, bias, n):
+    """Yaw channel: u_t -> theta_i_dot by first-order motor models, psi_dot by PSI, plus a gyro bias."""
+    ctl = cascade.controller()
+    K, T = MOTOR
+    a = np.exp(-TS / T)
+    ap = np.exp(-TS / 0.0119)
+    th1 = th2 = psi = m1 = m2 = 0.0
+    for _ in range(n):
+        psi_dot = m1 + m2
+        u1, u2 = ctl.step([0.0, 0.5, 0.0, 0.0, 0.0, psi_dot + bias, th1, th2])
+        m1 = ap * m1 + (1 - ap) * -0.2004 * th1
+        m2 = ap * m2 + (1 - ap) * 0.2009 * th2
+        th1 = a * th1 + K * (1 - a) * u1
+        th2 = a * th2 + K * (1 - a) * u2
+        psi += TS * psi_dot
+    return psi, ctl._split(ctl.x)
+
+
+def test_zero_static_error_for_a_yaw_step(cascade):
+    psi, _ = yaw_run(cascade, 0.0, 6000)
+    assert psi == pytest.approx(0.5, abs=1e-3)
+
+
+def test_kf_psi_learns_the_gyro_bias(cascade):
+    # (22)-(26): the bias estimate converges; the angle error accumulated while it learned stays
+    _, state = yaw_run(cascade, 0.01, 40000)
+    assert state["xb_psi"][0] == pytest.approx(0.01, rel=0.05)
+    assert state["psi_hat"][0] == pytest.approx(0.5, abs=1e-3)
+
+
+def test_state_space_export_equals_the_step_by_step_controller(cascade):
+    A, B, C, D = cascade.state_space()
+    assert B.shape[1] == 8 and C.shape[0] == 2
+    ctl = cascade.controller()
+    ctl.saturate = False
+    rng = np.random.default_rng(0)
+    x = np.zeros(A.shape[0])
+    for _ in range(300):
+        v = 0.01 * rng.standard_normal(8)
+        y_ss = C @ x + D @ v
+        x = A @ x + B @ v
+        np.testing.assert_allclose(ctl.step(v), y_ss, rtol=1e-9, atol=1e-12)
+
+
+def test_saturation_and_anti_windup(cascade):
+    ctl = cascade.controller()
+    lim = cascade.options.u_limit
+    saturated = 0
+    for _ in range(400):
+        before = ctl._split(ctl.x.copy())
+        free, _ = ctl.evaluate(ctl.x, np.array([0.0, 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0]))
+        out = ctl.step([0.0, 0.0, 0.0, 0.0, 5.0, 0.0, 0.0, 0.0])  # a large tilt rate: u saturates
+        assert np.abs(out).max() <= lim
+        if np.abs(free).max() > lim:
+            saturated += 1
+            after = ctl._split(ctl.x)
+            for name in ("xi_phi", "xi_th", "I_th", "I_psi"):
+                np.testing.assert_array_equal(after[name], before[name])  # integrators held
+    assert saturated > 0
+
+
+def test_without_yaw_models_u1_equals_u2():
+    cas = design_cascade({"tilt": TILT, "wheel": WHEEL})
+    assert not cas.has_yaw and "no yaw models" in cas.notes[0]
+    _, _, C, D = cas.state_space()
+    np.testing.assert_allclose(C[0], C[1])
+    np.testing.assert_allclose(D[0], D[1])
+
+
+def test_no_design_without_tilt_or_wheel():
+    with pytest.raises(sysid.InputError, match="wheel"):
+        design_cascade({"tilt": TILT})
+
+
+def test_controller_json_has_every_gain(cascade):
+    from sysid.io.output import to_jsonable
+
+    d = json.loads(json.dumps(to_jsonable(cascade.to_dict())))
+    for key in ("K_phidot", "K_phidot_i", "K_KF_phidot", "reduced_phidot_loop", "K_thetadot", "K_thetadot_i",
+                "K_KF_thetadot", "PID_theta", "PI_psi", "K_KF_psi", "options", "state_space"):
+        assert key in d
+    ss = d["state_space"]
+    assert ss["inputs"] == list(CONTROLLER_INPUTS) and ss["outputs"] == ["u1", "u2"]
+    assert np.array(ss["A"]).shape[0] == np.array(ss["B"]).shape[0]
+
+
+def test_options_are_used():
+    cas = design_cascade({"tilt": TILT, "wheel": WHEEL}, options=CascadeOptions(r_phidot=30.0))
+    base = design_cascade({"tilt": TILT, "wheel": WHEEL})
+    assert np.linalg.norm(cas.tilt.K) < np.linalg.norm(base.tilt.K)  # a heavier control weight, smaller gains
