@@ -111,6 +111,8 @@ def _design_into(models, args, files, out):
         print(f"  {name}: largest pole modulus {abs(poles).max():.6f}", file=out)
     for note in cas.notes:
         print(f"  note: {note}", file=out)
+    print("  caution: the cascade is designed and checked on the identified models only; closed on the "
+          "simulated robots the 'paper' preset does not yet balance them (see the README)", file=out)
     files["controller.json"] = cas.to_dict()
 
 

@@ -152,3 +152,32 @@ def test_cli_simulate_writes_a_readable_log(tmp_path, capsys):
     path = tmp_path / "nxtway_gs_yaw_seed2.csv"
     assert "wrote" in capsys.readouterr().out
     assert read_log(path).experiment == "yaw"
+
+
+class Recorder:
+    """A controller that records what the DSP gives it and commands a constant duty."""
+
+    def __init__(self, duty):
+        self.duty, self.seen = duty, []
+
+    def step(self, meas):
+        self.seen.append(list(meas))
+        return (self.duty, self.duty)
+
+
+def test_external_controller_receives_the_documented_measurements():
+    rec = Recorder(0.0)
+    with pytest.raises(RobotFell):  # a controller that does nothing does not balance the robot
+        simulate(ExperimentConfig(seconds=5, excitation="none", initial_tilt=0.02), seed=1, controller=rec,
+                 reference=lambda t: (0.5, -0.25))
+    seen = np.array(rec.seen)
+    assert seen.shape[1] == 8
+    np.testing.assert_allclose(seen[:, :2], [[0.5, -0.25]] * len(seen))  # r_theta, r_psi
+    np.testing.assert_allclose(seen[:, 3], 0.5 * (seen[:, 6] + seen[:, 7]))  # theta_dot = mean wheel rate
+
+
+def test_external_controller_commands_reach_the_log():
+    rec = Recorder(3.0)
+    res = simulate(ExperimentConfig(seconds=0.5, excitation="none"), seed=1, controller=rec)
+    np.testing.assert_allclose(res.signals["u1"], 3.0)
+    np.testing.assert_allclose(res.signals["phi_dot"][: len(rec.seen)], np.array(rec.seen)[:, 4])

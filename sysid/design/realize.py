@@ -40,7 +40,24 @@ class Realization:
         return control.ss(self.A, np.hstack((self.B, self.J)), self.C, np.array([[0.0, self.H]]), self.Ts)
 
 
-def realize(model, *, unit_noise=True):
+def _well_conditioned(A, B, C, J):
+    """An equivalent realisation with better numerical conditioning.
+
+    The observer canonical form's entries are the polynomial coefficients, which at 200 Hz are
+    binomial-like and make Riccati solvers fail ("too far from generalized Schur form").  An
+    orthogonal Schur transformation followed by diagonal balancing (``scipy.linalg.matrix_balance``)
+    keeps the transfer functions and the order.
+    """
+    from scipy import linalg
+
+    _, Z = linalg.schur(A, output="real")
+    A1, B1, C1, J1 = Z.T @ A @ Z, Z.T @ B, C @ Z, Z.T @ J
+    _, (scale, _) = linalg.matrix_balance(A1, permute=False, separate=True)
+    A2 = (A1 * scale) / scale[:, None]
+    return A2, B1 / scale[:, None], C1 * scale, J1 / scale[:, None]
+
+
+def realize(model, *, unit_noise=True, balanced=True):
     """Form (1)/(2) of a :class:`~sysid.models.PolynomialModel`.
 
     Parameters
@@ -49,12 +66,17 @@ def realize(model, *, unit_noise=True):
     unit_noise : bool
         Scale ``v`` to unit variance (``Dv = 1``, ``J`` and ``H`` carry the noise level,
         ``H = sqrt(lambda)``) as the paper does; otherwise ``H = 1`` and ``Dv = lambda``.
+    balanced : bool
+        Return the numerically better conditioned equivalent of the observer form (same order
+        and transfer functions; see :func:`_well_conditioned`); False gives the observer form.
 
     Returns
     -------
     Realization
     """
     A, B, C, K = model.innovations_form()
+    if balanced:
+        A, B, C, K = _well_conditioned(A, B, C, K)
     lam = float(model.noise_variance)
     if unit_noise:
         s = np.sqrt(lam)

@@ -165,7 +165,7 @@ def rk4_step(robot, x, v_l, v_r, h):
     return [a + h / 6 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
 
 
-def simulate(config=None, *, seed=0, stabilizer=None):
+def simulate(config=None, *, seed=0, stabilizer=None, controller=None, reference=None):
     """Run a closed-loop identification experiment.
 
     Parameters
@@ -175,6 +175,14 @@ def simulate(config=None, *, seed=0, stabilizer=None):
         Seeds sensors, excitation and link independently (``numpy.random.SeedSequence``).
     stabilizer : Stabilizer, optional
         Defaults to :func:`~sysid.sim.controller.design_stabilizer` for the robot.
+    controller : object with ``step(measurements) -> (u1, u2)``, optional
+        Replaces the stabiliser, e.g. a designed
+        :class:`~sysid.design.cascade.CascadeController`.  It receives, every period,
+        ``[r_theta, r_psi, theta, theta_dot, phi_dot, psi_dot, theta1_dot, theta2_dot]`` with
+        ``theta`` the mean encoder angle (wheel relative to body, from the start) and the rates as
+        logged; the excitation is added to its output as to the stabiliser's.
+    reference : callable ``t -> (r_theta, r_psi)``, optional
+        References for ``controller`` (default zero).
 
     Returns
     -------
@@ -203,10 +211,16 @@ def simulate(config=None, *, seed=0, stabilizer=None):
     for k in range(n):
         states[k] = x
         m = sensors.measure(x)
-        u, ut = stab.control(
-            np.array([m["theta_enc"], m["phi_est"], m["phi_dot"]]),
-            np.array([m["theta_diff_enc"], m["psi_dot"]]),
-        )
+        if controller is not None:
+            r_theta, r_psi = reference(k * c.T0) if reference is not None else (0.0, 0.0)
+            v1, v2 = controller.step([r_theta, r_psi, m["theta_enc"], 0.5 * (m["theta1_dot"] + m["theta2_dot"]),
+                                      m["phi_dot"], m["psi_dot"], m["theta1_dot"], m["theta2_dot"]])
+            u, ut = 0.5 * (v1 + v2), 0.5 * (v2 - v1)
+        else:
+            u, ut = stab.control(
+                np.array([m["theta_enc"], m["phi_est"], m["phi_dot"]]),
+                np.array([m["theta_diff_enc"], m["psi_dot"]]),
+            )
         if c.experiment == "balance":
             u += exc[k]
         else:
@@ -214,7 +228,8 @@ def simulate(config=None, *, seed=0, stabilizer=None):
         u1 = min(max(u - ut, -lim), lim)
         u2 = min(max(u + ut, -lim), lim)
         logged[k] = (u1, u2, m["theta1_dot"], m["theta2_dot"], m["phi_dot"], m["psi_dot"])
-        stab.applied(0.5 * (u1 + u2), 0.5 * (u2 - u1))
+        if controller is None:
+            stab.applied(0.5 * (u1 + u2), 0.5 * (u2 - u1))
         pend.append((u1, u2))
         a1, a2 = pend.popleft()
         v_l, v_r = duty_to_voltage(robot, a1), duty_to_voltage(robot, a2)
