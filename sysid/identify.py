@@ -293,8 +293,9 @@ class UncertaintyOptions:
     n_samples : int
     seed : int
     refits : bool
-        Also fit every model on each log separately (when there are several logs of its kind
-        with at least ``min_refit_samples`` used samples each).
+        Also fit every model on each log separately when there are several logs of its kind,
+        or on each segment of a single log; only data sets with at least ``min_refit_samples``
+        used samples are refitted.
     min_refit_samples : int
     """
 
@@ -313,6 +314,16 @@ class UncertaintyOptions:
                     min_refit_samples=self.min_refit_samples)
 
 
+def _refit_units(dataset, ins, outp, kind, files, min_samples):
+    """The separate data sets for refits: each log when there are several, else each long segment."""
+    if len(files) > 1:
+        units = [dataset.select(inputs=ins, outputs=outp, experiment=kind, source=path) for path in files]
+    else:
+        whole = dataset.select(inputs=ins, outputs=outp, experiment=kind)
+        units = [whole.experiment(i) for i in range(whole.n_experiments)] if whole.n_experiments > 1 else []
+    return [u for u in units if u.N >= min_samples]
+
+
 def model_weights(ident, dataset, *, options=None):
     """Uncertainty weights of every identified model.
 
@@ -329,11 +340,8 @@ def model_weights(ident, dataset, *, options=None):
     for f in ident.fitted:
         ins, outp, kind = _SIGNALS[f.key]
         refits = []
-        if o.refits and len(f.files) > 1:
-            for path in f.files:
-                data = dataset.select(inputs=ins, outputs=outp, experiment=kind, source=path)
-                if data.N < o.min_refit_samples:
-                    continue
+        if o.refits:
+            for data in _refit_units(dataset, ins, outp, kind, f.files, o.min_refit_samples):
                 if ident.options.detrend != "none":
                     data = data.detrend(ident.options.detrend)
                 try:

@@ -113,3 +113,18 @@ def test_identify_writes_uncertainty_json(tmp_path, capsys):
         assert m["domain"] == "continuous" and m["order"] == 2 and len(m["frequencies"]) == len(m["envelope"])
         assert max(m["frequencies"]) <= np.pi / 0.005
     assert (out / "figures" / "uncertainty_tilt.png").stat().st_size > 1000
+
+
+def test_segments_of_a_single_log_are_refitted(tmp_path):
+    from sysid.identify import UncertaintyOptions, model_weights
+
+    res = simulate(ExperimentConfig(seconds=40), seed=22)
+    lines = res.lines[:4000] + res.lines[4010:]  # 10 packets lost: two segments of 20 s
+    path = tmp_path / "gap.csv"
+    path.write_text("\n".join(res.header_lines() + lines) + "\n")
+    ds = sysid.read_logs([path])
+    assert len(ds.segments("balance")) == 2
+    ident = sysid.identify(ds)
+    weights = model_weights(ident, ds, options=UncertaintyOptions(n_samples=50))
+    assert weights["tilt"][2] == 2 and weights["wheel"][2] == 2
+    assert weights["tilt"][0].n_refits == 2
