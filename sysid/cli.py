@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+import numpy as np
+
 from . import __version__
 from .errors import InputError
 from .io import ReadOptions, read_logs
@@ -109,11 +111,20 @@ def _design_into(models, args, files, out):
           f"{cas.tilt.reduction_error:.3g} below {cas.tilt.error_band:.3g} rad/s", file=out)
     for name, poles in cas.closed_loop_poles().items():
         print(f"  {name}: largest pole modulus {abs(poles).max():.6f}", file=out)
+    from .design.cascade import nominal_closed_loop
+
+    A_cl, _, _ = nominal_closed_loop(cas, models["tilt"], models["wheel"])
+    rho = float(np.abs(np.linalg.eigvals(A_cl)).max())
+    print(f"  whole forward-backward loop on the identified models: largest pole modulus {rho:.6f}"
+          + ("" if rho < 1 else "  (NOT STABLE)"), file=out)
     for note in cas.notes:
         print(f"  note: {note}", file=out)
-    print("  caution: the cascade is designed and checked on the identified models only; closed on the "
-          "simulated robots the 'paper' preset does not yet balance them (see the README)", file=out)
-    files["controller.json"] = cas.to_dict()
+    if rho >= 1:
+        print(f"  caution: preset '{cas.preset}' does not stabilise the cascade on these models; "
+              "see the README ('Controller design') for why", file=out)
+    doc = cas.to_dict()
+    doc["nominal_forward_loop_max_pole_modulus"] = rho
+    files["controller.json"] = doc
 
 
 def _cmd_design(args, out):

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 import sysid
-from sysid.design import realize
-from sysid.design.cascade import CONTROLLER_INPUTS, CascadeOptions, design_cascade
+from sysid.design.cascade import CONTROLLER_INPUTS, CascadeOptions, design_cascade, nominal_closed_loop
 from truths import ARMAX_A, ARMAX_B, ARMAX_C, BJ_B, BJ_C, BJ_D, BJ_F
 
 TS = 0.005
@@ -19,47 +18,12 @@ PSI = sysid.ProcessModel(K=(-0.2004, 0.2009), T=(0.0119, 0.0119), delay=(0.0, 0.
 MOTOR = 8.6, 0.13  # u_i -> theta_i_dot, K/(Tp+1)
 
 
-def forward_plant():
-    """Nominal forward-backward plant u -> [theta, theta_dot, phi_dot] as one discrete state space."""
-    t, w = realize(TILT), realize(WHEEL)
-    nt, nw = t.order, w.order
-    A = np.zeros((nt + nw + 1, nt + nw + 1))
-    A[:nt, :nt] = t.A
-    A[nt:nt + nw, :nt] = w.B @ t.C
-    A[nt:nt + nw, nt:nt + nw] = w.A
-    A[-1, -1] = 1.0
-    A[-1, nt:nt + nw] = TS * w.C  # theta+ = theta + T0 theta_dot
-    B = np.zeros((nt + nw + 1, 1))
-    B[:nt] = t.B
-    C = np.zeros((3, nt + nw + 1))
-    C[0, -1] = 1.0
-    C[1, nt:nt + nw] = w.C
-    C[2, :nt] = t.C
-    return A, B, C
-
-
 def forward_cascade():
     return design_cascade({"tilt": TILT, "wheel": WHEEL})
 
 
 def closed_loop(cas):
-    """Plant + exported controller (forward channel), r_theta -> theta."""
-    Ap, Bp, Cp = forward_plant()
-    Ac, Bc, Cc, Dc = cas.state_space()
-    idx = [CONTROLLER_INPUTS.index(n) for n in ("theta", "theta_dot", "phi_dot")]
-    i1, i2 = CONTROLLER_INPUTS.index("theta1_dot"), CONTROLLER_INPUTS.index("theta2_dot")
-    # the wheel rates equal theta_dot on the forward channel
-    Bmeas = Bc[:, idx].copy()
-    Bmeas[:, 1] += Bc[:, i1] + Bc[:, i2]
-    Dmeas = Dc[:, idx].copy()
-    Dmeas[:, 1] += Dc[:, i1] + Dc[:, i2]
-    ucol = 0.5 * (Cc[0] + Cc[1])
-    udir = 0.5 * (Dmeas[0] + Dmeas[1])
-    n_p, n_c = Ap.shape[0], Ac.shape[0]
-    A = np.block([[Ap + Bp @ udir[None, :] @ Cp, Bp @ ucol[None, :]], [Bmeas @ Cp, Ac]])
-    B = np.vstack((Bp * 0.5 * (Dc[0, 0] + Dc[1, 0]), Bc[:, [0]]))
-    C = np.hstack((Cp[[0]], np.zeros((1, n_c))))
-    return A, B, C
+    return nominal_closed_loop(cas, TILT, WHEEL)
 
 
 @pytest.fixture(scope="module")

@@ -35,7 +35,7 @@ from .riccati import kalman_current
 from .tilt import design_tilt_loop, integral_lqg
 
 __all__ = ["CascadeOptions", "PRESETS", "Cascade", "design_cascade", "CascadeController", "CONTROLLER_INPUTS",
-           "CONTROLLER_OUTPUTS"]
+           "CONTROLLER_OUTPUTS", "forward_plant", "nominal_closed_loop"]
 
 CONTROLLER_INPUTS = ("r_theta", "r_psi", "theta", "theta_dot", "phi_dot", "psi_dot", "theta1_dot", "theta2_dot")
 CONTROLLER_OUTPUTS = ("u1", "u2")
@@ -298,3 +298,52 @@ class CascadeController:
                                   limit=self.c.options.u_limit if self.saturate else None)
         return y
 
+
+
+def forward_plant(tilt_model, wheel_model):
+    """Nominal forward-backward plant ``u -> [theta, theta_dot, phi_dot]`` from the two models.
+
+    Tilt model ``u -> phi_dot``, wheel model ``phi_dot -> theta_dot`` and
+    ``theta+ = theta + T0 theta_dot``, noise-free, as one discrete state space ``(A, B, C)``.
+    """
+    t, w = realize(tilt_model), realize(wheel_model)
+    T0 = tilt_model.Ts
+    nt, nw = t.order, w.order
+    A = np.zeros((nt + nw + 1, nt + nw + 1))
+    A[:nt, :nt] = t.A
+    A[nt:nt + nw, :nt] = w.B @ t.C
+    A[nt:nt + nw, nt:nt + nw] = w.A
+    A[-1, -1] = 1.0
+    A[-1, nt:nt + nw] = T0 * w.C
+    B = np.zeros((nt + nw + 1, 1))
+    B[:nt] = t.B
+    C = np.zeros((3, nt + nw + 1))
+    C[0, -1] = 1.0
+    C[1, nt:nt + nw] = w.C
+    C[2, :nt] = t.C
+    return A, B, C
+
+
+def nominal_closed_loop(cascade, tilt_model, wheel_model):
+    """The nominal forward-backward loop closed by the exported controller, ``r_theta -> theta``.
+
+    Both wheel rates equal ``theta_dot`` on this channel and ``r_psi = psi_dot = 0``.
+
+    Returns
+    -------
+    A, B, C : ndarray
+    """
+    Ap, Bp, Cp = forward_plant(tilt_model, wheel_model)
+    Ac, Bc, Cc, Dc = cascade.state_space()
+    idx = [CONTROLLER_INPUTS.index(n) for n in ("theta", "theta_dot", "phi_dot")]
+    i1, i2 = CONTROLLER_INPUTS.index("theta1_dot"), CONTROLLER_INPUTS.index("theta2_dot")
+    Bm, Dm = Bc[:, idx].copy(), Dc[:, idx].copy()
+    Bm[:, 1] += Bc[:, i1] + Bc[:, i2]
+    Dm[:, 1] += Dc[:, i1] + Dc[:, i2]
+    u_x = 0.5 * (Cc[0] + Cc[1])  # u = (u1 + u2)/2
+    u_y = 0.5 * (Dm[0] + Dm[1])
+    n_c = Ac.shape[0]
+    A = np.block([[Ap + Bp @ u_y[None, :] @ Cp, Bp @ u_x[None, :]], [Bm @ Cp, Ac]])
+    B = np.vstack((Bp * 0.5 * (Dc[0, 0] + Dc[1, 0]), Bc[:, [0]]))
+    C = np.hstack((Cp[[0]], np.zeros((1, n_c))))
+    return A, B, C
