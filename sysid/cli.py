@@ -192,8 +192,6 @@ def _add_fit_args(p):
 
 
 def _cmd_simulate(args, out):
-    from pathlib import Path
-
     from .sim import SAMPLE_FAULTS, ExperimentConfig, simulate
     from .sim.link import NO_FAULTS
 
@@ -202,9 +200,8 @@ def _cmd_simulate(args, out):
         amplitude=args.amplitude, band=tuple(args.band), link=SAMPLE_FAULTS if args.faults else NO_FAULTS,
     )
     result = simulate(config, seed=args.seed)
-    text = "\n".join(result.header_lines() + result.lines) + "\n"
     name = f"{args.robot}_{args.experiment}_seed{args.seed}.csv"
-    path = write_results(args.out, {name: text})[0]
+    path = write_results(args.out, {name: result.text()})[0]
     t = result.truth
     print(
         f"wrote {path}: {len(result.t)} samples ({args.seconds:g} s) of a {args.experiment} experiment on "

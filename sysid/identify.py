@@ -88,12 +88,6 @@ class Identification:
     skipped: tuple
     options: IdentifyOptions
 
-    def get(self, key):
-        for f in self.fitted:
-            if f.key == key:
-                return f
-        return None
-
     def table(self):
         head = ("model", "structure", "signals", "N", "fit 1-step %", "fit sim %", "iter", "residuals")
         rows = []

@@ -9,17 +9,13 @@ import numpy as np
 from ..data import IOData
 from ..errors import DataError, InputError
 from ..models.polynomial import PolynomialModel, check_siso
+from ..validate import fit_percent
 from . import engine
 from .init import initial_theta
 from .threads import single_blas_thread
 from .spec import PEMOptions, PolySpec
 
 __all__ = ["PEMResult", "pem", "arx", "armax", "oe", "bj", "check_data"]
-
-
-def _fit_percent(y, yhat):
-    den = np.linalg.norm(y - y.mean())
-    return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den)) if den > 0 else float("nan")
 
 
 def check_data(data, n_params, max_lag, *, pe_order, what):
@@ -253,11 +249,11 @@ def pem(data, spec, *, options=None, theta0=None):
     V = ev.V / N
     log2pi = np.log(2 * np.pi) + 1
     y_all = np.concatenate([y for y, _ in segments])
-    fit_pred = _fit_percent(y_all, y_all - ev.eps)
+    fit_pred = fit_percent(y_all, y_all - ev.eps)
     fit_sim = None
     if model.is_stable():
         ysim = np.concatenate([model.simulate(u) for _, u in segments])
-        fit_sim = _fit_percent(y_all, ysim)
+        fit_sim = fit_percent(y_all, ysim)
     unident = tuple({n: float(w) for n, w in zip(names, d)} for d in dirs)
     return PEMResult(
         model=model, spec=spec, loss=V, n_samples=N,

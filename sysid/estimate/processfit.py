@@ -29,7 +29,8 @@ from scipy import signal
 from ..errors import DataError, InputError
 from ..models.process import ProcessModel, first_order_zoh_derivative
 from .engine import Evaluation, covariance, levenberg_marquardt
-from .polyfit import _fit_percent, check_data
+from ..validate import fit_percent
+from .polyfit import check_data
 from .spec import PEMOptions
 from .threads import single_blas_thread
 
@@ -213,6 +214,6 @@ def process_model(data, *, delay=0.0, max_delay=0.05, options=None):
                          input_names=data.input_names, output_name=data.output_names[0])
     y_all = np.concatenate([y for y, _ in segments])
     ysim = np.concatenate([model.simulate(U) for _, U in segments])
-    return ProcessResult(model=model, loss=ev.V / N, n_samples=N, fit_percent=_fit_percent(y_all, ysim),
+    return ProcessResult(model=model, loss=ev.V / N, n_samples=N, fit_percent=fit_percent(y_all, ysim),
                          iterations=search.iterations, termination=search.termination,
                          delay_grid=tuple(c[0] for c in candidates), options=options)

@@ -23,19 +23,7 @@ from scipy import signal, stats
 
 from ..errors import DataError, InputError
 
-__all__ = ["PolynomialModel", "STRUCTURES", "free_polynomials"]
-
-STRUCTURES = {
-    "arx": ("A", "B"),
-    "armax": ("A", "B", "C"),
-    "oe": ("B", "F"),
-    "bj": ("B", "C", "D", "F"),
-}
-
-
-def free_polynomials(structure):
-    """Names of the polynomials a structure estimates."""
-    return STRUCTURES[structure]
+__all__ = ["PolynomialModel", "check_siso"]
 
 
 def _arr(p):

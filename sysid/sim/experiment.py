@@ -19,7 +19,7 @@ read at step ``k``.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -141,11 +141,14 @@ class SimulationResult:
     def header_lines(self):
         return format_header(self.metadata(), LOG_COLUMNS)
 
+    def text(self):
+        """The whole log file (metadata, header, the link's lines) as text."""
+        return "\n".join(self.header_lines() + self.lines) + "\n"
+
     def write(self, path):
         """Write the log (with the link's faults) in the canonical format."""
-        text = "\n".join(self.header_lines() + self.lines) + "\n"
         with open(path, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
+            fh.write(self.text())
         return path
 
     def file_line(self, data_index):
@@ -242,15 +245,8 @@ def simulate(config=None, *, seed=0, stabilizer=None, controller=None, reference
                 f"experiment with {c.excitation} amplitude {c.amplitude:g}; lower the amplitude"
             )
     t = np.arange(n) * c.T0
-    names = ("u1", "u2", "theta1_dot", "theta2_dot", "phi_dot", "psi_dot")
-    signals = {nm: logged[:, i].copy() for i, nm in enumerate(names)}
+    signals = {nm: logged[:, i].copy() for i, nm in enumerate(LOG_COLUMNS[2:])}
     rows = [(float(tk), *r) for tk, r in zip(t, logged)]
     lines, truth = transmit(rows, c.link, np.random.default_rng(ss_link))
     return SimulationResult(c, seed, t, states, signals, exc, lines, truth)
 
-
-def with_faults(config, link):
-    """Return ``config`` with the link faults ``link`` (a LinkParams)."""
-    if not isinstance(link, LinkParams):
-        raise InputError(f"link must be LinkParams, got {type(link).__name__}")
-    return replace(config, link=link)
