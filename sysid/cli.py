@@ -53,15 +53,27 @@ def _pem_options(args):
                       display=(lambda msg: print(f"  {msg}", file=sys.stderr)) if args.verbose else None)
 
 
+def _delay(text):
+    """argparse type of a delay option: seconds >= 0 or 'estimate'."""
+    if text == "estimate":
+        return text
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds >= 0 or 'estimate', got {text!r}") from None
+    if not v >= 0:
+        raise argparse.ArgumentTypeError(f"expected seconds >= 0 or 'estimate', got {text!r}")
+    return v
+
+
 def _cmd_identify(args, out):
     from .identify import IdentifyOptions, identify
 
     dataset = _ingest(args)
     print(dataset.report.table(), file=out)
     files = {"ingest.json": dataset.report.to_dict()}
-    yaw_delay = args.yaw_delay if args.yaw_delay == "estimate" else float(args.yaw_delay)
-    options = IdentifyOptions(armax=tuple(args.armax), bj=tuple(args.bj), yaw_delay=yaw_delay,
-                              detrend=args.detrend, pem=_pem_options(args))
+    options = IdentifyOptions(armax=tuple(args.armax), bj=tuple(args.bj), yaw_delay=args.yaw_delay,
+                              motor_delay=args.motor_delay, detrend=args.detrend, pem=_pem_options(args))
     ident = identify(dataset, options=options)
     print("", file=out)
     print(ident.table(), file=out)
@@ -85,35 +97,40 @@ def _cmd_identify(args, out):
     if not args.no_design:
         from .identify import load_models_from_identification
 
-        _design_into(load_models_from_identification(ident), args, files, out)
+        _design_into(load_models_from_identification(ident), ident.levels, args, files, out)
     for path in write_results(args.out, files):
         print(f"wrote {path}", file=out)
     return 0
 
 
-def _design_into(models, args, files, out):
+def _design_into(models, levels, args, files, out):
     """Run the cascade design; a design that cannot be made is reported, not fatal for identify."""
-    from .design.cascade import design_cascade
+    from .design.cascade import design_cascade, nominal_closed_loop
 
     print("", file=out)
-    if "tilt" not in models or "wheel" not in models:
-        print("design: skipped (no tilt and wheel models: the cascade needs balance logs)", file=out)
+    if "tilt" not in models:
+        print("design: skipped (no tilt model: the cascade needs balance logs)", file=out)
         return
     try:
-        cas = design_cascade(models, preset=args.preset)
+        cas = design_cascade(models, preset=args.preset, levels=levels)
     except InputError as exc:
         print(f"design: not possible with these models ({exc})", file=out)
         return
-    print(f"controller design (preset {cas.preset}):", file=out)
-    print(f"  K_phidot_i = {cas.tilt.K_i:.4g}, |K_phidot| = {float(abs(cas.tilt.K).max()):.4g}; "
-          f"K_thetadot_i = {cas.K_thetadot_i:.4g}, |K_thetadot| = {float(abs(cas.K_thetadot).max()):.4g}", file=out)
-    print(f"  reduced phi_dot loop (14): {cas.tilt.reduced.order} states, largest relative error "
-          f"{cas.tilt.reduction_error:.3g} below {cas.tilt.error_band:.3g} rad/s", file=out)
+    o = cas.options
+    print(f"controller design (preset {cas.preset}; theta_dot plant '{o.thetadot_plant}', "
+          f"{'with' if o.phidot_integral else 'no'} integral state on phi_dot):", file=out)
+    law = (f"K_phidot_i = {cas.tilt.K_i:.4g}" if cas.tilt.integral else f"K_phidot_r = {cas.tilt.K_r:.4g}")
+    print(f"  LQR_phidot: {law}, |K_phidot| = {float(abs(cas.tilt.K).max()):.4g}; "
+          f"LQR_thetadot: K_thetadot_i = {cas.K_thetadot_i:.4g}, |K_thetadot| = {float(abs(cas.K_thetadot).max()):.4g}",
+          file=out)
+    print(f"  PID_theta: Kp = {o.pid_kp:.4g}, Ki = {o.pid_ki:.4g}, Kd = {o.pid_kd:.4g}"
+          + (f"; PI_psi: Kp = {o.pi_psi_kp:.4g}, Ki = {o.pi_psi_ki:.4g}" if cas.has_yaw else ""), file=out)
+    print(f"  theta_dot loop bandwidth {cas.thetadot_bandwidth():.3g} rad/s; reduced phi_dot loop (14): "
+          f"{cas.tilt.reduced.order} states, largest relative error {cas.tilt.reduction_error:.3g} below "
+          f"{cas.tilt.error_band:.3g} rad/s", file=out)
     for name, poles in cas.closed_loop_poles().items():
         print(f"  {name}: largest pole modulus {abs(poles).max():.6f}", file=out)
-    from .design.cascade import nominal_closed_loop
-
-    A_cl, _, _ = nominal_closed_loop(cas, models["tilt"], models["wheel"])
+    A_cl, _, _ = nominal_closed_loop(cas, models)
     rho = float(np.abs(np.linalg.eigvals(A_cl)).max())
     print(f"  whole forward-backward loop on the identified models: largest pole modulus {rho:.6f}"
           + ("" if rho < 1 else "  (NOT STABLE)"), file=out)
@@ -128,13 +145,13 @@ def _design_into(models, args, files, out):
 
 
 def _cmd_design(args, out):
-    from .identify import load_models
+    from .identify import load_models, load_signal_levels
 
     models = load_models(args.models)
-    if "tilt" not in models or "wheel" not in models:
-        raise InputError(f"{args.models}: no tilt and wheel models (they come from balance logs): no design")
+    if "tilt" not in models:
+        raise InputError(f"{args.models}: no tilt model (it comes from balance logs): no design")
     files = {}
-    _design_into(models, args, files, out)
+    _design_into(models, load_signal_levels(args.models), args, files, out)
     if not files:
         return 1
     for path in write_results(args.out, files):
@@ -168,8 +185,10 @@ def _add_fit_args(p):
                    help="orders of the tilt ARMAX u -> phi_dot (default 7 7 7 3)")
     p.add_argument("--bj", type=int, nargs=5, default=(3, 3, 3, 7, 1), metavar=("NB", "NC", "ND", "NF", "NK"),
                    help="orders of the wheel BJ phi_dot -> theta_dot (default 3 3 3 7 1)")
-    p.add_argument("--yaw-delay", default="0", metavar="SECONDS|estimate",
+    p.add_argument("--yaw-delay", type=_delay, default=0.0, metavar="SECONDS|estimate",
                    help="input delay of the first-order yaw models (default 0; 'estimate' searches a grid)")
+    p.add_argument("--motor-delay", type=_delay, default="estimate", metavar="SECONDS|estimate",
+                   help="input delay of the u -> theta_dot motor model (default estimate: whole samples up to 50 ms)")
     p.add_argument("--detrend", choices=("constant", "linear", "none"), default="constant",
                    help="removed from every segment's signals before fitting (default constant: the mean)")
     p.add_argument("--max-iter", type=int, default=50, help="maximum PEM iterations (default 50)")
@@ -182,7 +201,8 @@ def _add_fit_args(p):
     p.add_argument("--verbose", action="store_true", help="print the search progress on stderr")
     p.add_argument("--no-uncertainty", action="store_true", help="skip the uncertainty weights")
     p.add_argument("--no-design", action="store_true", help="skip the controller design")
-    p.add_argument("--preset", choices=("paper",), default="paper", help="weights of the cascade design")
+    p.add_argument("--preset", choices=("derived", "paper"), default="derived",
+                   help="weights of the cascade design: derived from the models and logs (default), or the paper's")
     p.add_argument("--uncertainty", choices=("multiplicative", "additive"), default="multiplicative",
                    help="form of the uncertainty weights (default multiplicative)")
     p.add_argument("--weight-order", type=int, choices=(1, 2, 3), default=2, help="order of the weights (default 2)")
@@ -231,7 +251,8 @@ def build_parser():
     p.set_defaults(func=_cmd_inspect)
     p = sub.add_parser("design", help="design the cascade controller from a models.json")
     p.add_argument("models", help="models.json written by identify")
-    p.add_argument("--preset", choices=("paper",), default="paper", help="weights of the cascade design")
+    p.add_argument("--preset", choices=("derived", "paper"), default="derived",
+                   help="weights of the cascade design: derived from the models and logs (default), or the paper's")
     p.add_argument("--out", default="sysid-out", metavar="DIR", help="output folder (default sysid-out)")
     p.set_defaults(func=_cmd_design)
     p = sub.add_parser("validate", help="fit % and residual tests of saved models on (new) logs")

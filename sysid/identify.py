@@ -4,11 +4,16 @@ From a :class:`~sysid.data.Dataset`:
 
 - ``balance`` logs: the tilt model, ARMAX ``u -> phi_dot`` (paper: na = nb = nc = 7, nk = 3),
   and the wheel model, BJ ``phi_dot -> theta_dot`` (paper: nb = 3, nc = 3, nd = 3, nf = 7, nk = 1);
+  and the motor model, first-order ``u -> theta_dot`` with an estimated delay (what the
+  ``"derived"`` controller design uses for the ``theta_dot`` loop; see
+  :mod:`sysid.design.presets`);
 - ``yaw`` logs: first-order process models ``theta1_u1`` (``u1 -> theta1_dot``),
   ``theta2_u2`` (``u2 -> theta2_dot``) and one two-input fit
   ``theta1_dot, theta2_dot -> psi_dot`` giving ``psi_theta1`` and ``psi_theta2``.
 
-What the logs do not support is skipped with the reason.  Every fitted model is validated
+The signal levels of the balance logs (standard deviations of ``u``, ``phi_dot`` and
+``theta_dot`` after detrending) are kept for the design's Bryson weights.  What the logs do not
+support is skipped with the reason.  Every fitted model is validated
 on its estimation data (one-step fit, residual tests).
 """
 
@@ -26,6 +31,7 @@ from .models import PolynomialModel, ProcessModel
 from .validate import compare, resid
 
 __all__ = ["IdentifyOptions", "Identification", "identify", "load_models", "load_models_from_identification",
+           "load_signal_levels", "signal_levels",
            "validate_models", "UncertaintyOptions",
            "model_weights", "weights_document"]
 
@@ -40,6 +46,9 @@ class IdentifyOptions:
     bj : (nb, nc, nd, nf, nk)
     yaw_delay : float or "estimate"
         Input delay of the first-order yaw models, seconds.
+    motor_delay : float or "estimate"
+        Input delay of the ``u -> theta_dot`` motor model, seconds (default: estimated on whole
+        samples up to 50 ms).
     detrend : {"constant", "linear", "none"}
         What is removed from every signal of every segment before fitting
         (default: the mean; gyro biases and drift offsets are not dynamics).
@@ -49,6 +58,7 @@ class IdentifyOptions:
     armax: tuple = (7, 7, 7, 3)
     bj: tuple = (3, 3, 3, 7, 1)
     yaw_delay: object = 0.0
+    motor_delay: object = "estimate"
     detrend: str = "constant"
     pem: PEMOptions = field(default_factory=PEMOptions)
 
@@ -60,7 +70,8 @@ class IdentifyOptions:
             raise InputError(f"armax needs (na, nb, nc, nk) and bj (nb, nc, nd, nf, nk); got {self.armax}, {self.bj}")
 
     def to_dict(self):
-        return {"armax": list(self.armax), "bj": list(self.bj), "yaw_delay": self.yaw_delay, "detrend": self.detrend,
+        return {"armax": list(self.armax), "bj": list(self.bj), "yaw_delay": self.yaw_delay,
+                "motor_delay": self.motor_delay, "detrend": self.detrend,
                 "max_iter": self.pem.max_iter, "tol": self.pem.tol, "initial": self.pem.initial,
                 "focus": self.pem.focus}
 
@@ -87,6 +98,7 @@ class Identification:
     fitted: tuple
     skipped: tuple
     options: IdentifyOptions
+    levels: dict | None = None  # standard deviations of u, phi_dot, theta_dot in the balance logs
 
     def table(self):
         head = ("model", "structure", "signals", "N", "fit 1-step %", "fit sim %", "iter", "residuals")
@@ -128,6 +140,10 @@ class Identification:
                 d.update(fit_percent=f.fit_1step, fit_simulation_percent=f.fit_sim, residuals=f.verdict,
                          files=list(f.files))
                 models[f.key] = d
+            elif f.key == "motor":
+                e = r.model.entry(0, fit_percent=f.fit_1step)
+                e.update(residuals=f.verdict, files=list(f.files), iterations=r.iterations)
+                models["motor"] = e
             else:
                 yaw = models.setdefault("yaw", {})
                 names = ("psi_theta1", "psi_theta2") if f.key == "psi" else (f.key,)
@@ -139,7 +155,7 @@ class Identification:
                         e["covariance_joint"] = r.model.cov.tolist() if r.model.cov is not None else None
                     yaw[name] = e
         return {"Ts": self.Ts, "models": models, "skipped": [{"model": m, "reason": why} for m, why in self.skipped],
-                "options": self.options.to_dict()}
+                "signal_levels": self.levels, "options": self.options.to_dict()}
 
 
 def _validate(result, data):
@@ -191,8 +207,12 @@ def identify(dataset, *, options=None):
         bnb, bnc, bnd, bnf, bnk = o.bj
         run("wheel", "wheel", "balance", lambda d: bj(d, nb=bnb, nc=bnc, nd=bnd, nf=bnf, nk=bnk, options=o.pem),
             dataset.select(inputs="phi_dot", outputs="theta_dot", experiment="balance"))
+        run("motor", "motor", "balance", lambda d: process_model(d, delay=o.motor_delay, options=o.pem),
+            dataset.select(inputs="u", outputs="theta_dot", experiment="balance"))
+        levels = signal_levels(dataset, detrend=o.detrend)
     else:
-        skipped += [("tilt", "no balance logs"), ("wheel", "no balance logs")]
+        skipped += [("tilt", "no balance logs"), ("wheel", "no balance logs"), ("motor", "no balance logs")]
+        levels = None
     if "yaw" in kinds:
         def pm(d):
             return process_model(d, delay=o.yaw_delay, options=o.pem)
@@ -203,7 +223,20 @@ def identify(dataset, *, options=None):
             dataset.select(inputs=["theta1_dot", "theta2_dot"], outputs="psi_dot", experiment="yaw"))
     else:
         skipped += [("yaw", "no yaw logs")]
-    return Identification(dataset.Ts, tuple(fitted), tuple(skipped), o)
+    return Identification(dataset.Ts, tuple(fitted), tuple(skipped), o, levels)
+
+
+def signal_levels(dataset, *, detrend="constant"):
+    """Standard deviations of ``u`` (duty), ``phi_dot`` and ``theta_dot`` (rad/s) over the balance logs.
+
+    Each segment is detrended as for identification; the deviation pools every segment.
+    """
+    d = dataset.select(inputs="u", outputs=["phi_dot", "theta_dot"], experiment="balance")
+    if detrend != "none":
+        d = d.detrend(detrend)
+    u = np.concatenate([a[:, 0] for a in d.inputs])
+    y = np.vstack(d.outputs)
+    return {"u": float(np.std(u)), "phi_dot": float(np.std(y[:, 0])), "theta_dot": float(np.std(y[:, 1]))}
 
 
 def load_models_from_identification(ident):
@@ -227,6 +260,8 @@ def load_models(path):
     for key in ("tilt", "wheel"):
         if key in m:
             out[key] = PolynomialModel.from_dict(m[key])
+    if "motor" in m:
+        out["motor"] = ProcessModel.from_dict(m["motor"])
     yaw = m.get("yaw", {})
     for key in ("theta1_u1", "theta2_u2"):
         if key in yaw:
@@ -241,7 +276,17 @@ def load_models(path):
     return out
 
 
+def load_signal_levels(path):
+    """The ``signal_levels`` of a models.json (None when it has none, e.g. no balance logs)."""
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: cannot read ({exc})") from None
+    return doc.get("signal_levels") if isinstance(doc, dict) else None
+
+
 _SIGNALS = {"tilt": ("u", "phi_dot", "balance"), "wheel": ("phi_dot", "theta_dot", "balance"),
+            "motor": ("u", "theta_dot", "balance"),
             "theta1_u1": ("u1", "theta1_dot", "yaw"), "theta2_u2": ("u2", "theta2_dot", "yaw"),
             "psi": (["theta1_dot", "theta2_dot"], "psi_dot", "yaw")}
 
@@ -324,7 +369,7 @@ def model_weights(ident, dataset, *, options=None):
     Returns
     -------
     dict
-        ``key -> (UncertaintyWeight, errors, n_refits)`` with keys ``tilt``, ``wheel``,
+        ``key -> (UncertaintyWeight, errors, n_refits)`` with keys ``tilt``, ``wheel``, ``motor``,
         ``theta1_u1``, ``theta2_u2``, ``psi_theta1``, ``psi_theta2``.
     """
     from .uncertainty import uncertainty
@@ -356,7 +401,7 @@ def weights_document(weights, options):
     models = {}
     for key, (w, _, _) in weights.items():
         d = w.to_dict()
-        if key in ("tilt", "wheel"):
+        if key in ("tilt", "wheel", "motor"):
             models[key] = d
         else:
             models.setdefault("yaw", {})[key] = d

@@ -1,4 +1,9 @@
-"""The full cascade on known models: stability, zero static error, export equals the step-by-step controller."""
+"""The full cascade on known models: stability, zero static error, export equals the step-by-step controller.
+
+Every test runs for both presets: ``paper`` (the paper's numbers and structure, on the tilt and
+BJ wheel models) and ``derived`` (weights from the models and signal levels, on the tilt and
+motor models).
+"""
 
 import json
 
@@ -15,32 +20,42 @@ WHEEL = sysid.PolynomialModel(B=BJ_B, C=BJ_C, D=BJ_D, F=BJ_F, Ts=TS, noise_varia
 # yaw: psi_dot from the wheel rates (the paper's (19) numbers)
 PSI = sysid.ProcessModel(K=(-0.2004, 0.2009), T=(0.0119, 0.0119), delay=(0.0, 0.0), Ts=TS,
                          input_names=("theta1_dot", "theta2_dot"), output_name="psi_dot")
-MOTOR = 8.6, 0.13  # u_i -> theta_i_dot, K/(Tp+1)
+MOTOR = 8.6, 0.13  # u_i -> theta_i_dot, K/(Tp+1) (the paper's (19))
+YAW_MOTORS = {k: sysid.ProcessModel(K=(MOTOR[0],), T=(MOTOR[1],), delay=(0.0,), Ts=TS, input_names=(u,),
+                                    output_name=y, noise_variance=0.5)
+              for k, u, y in (("theta1_u1", "u1", "theta1_dot"), ("theta2_u2", "u2", "theta2_dot"))}
+# u -> theta_dot of the forward channel (the derived preset's theta_dot plant), 2 samples of delay
+FORWARD_MOTOR = sysid.ProcessModel(K=(0.16,), T=(0.008,), delay=(0.01,), Ts=TS, input_names=("u",),
+                                   output_name="theta_dot", noise_variance=0.5)
+LEVELS = {"u": 5.0, "phi_dot": 0.3, "theta_dot": 1.0}
+FORWARD = {"tilt": TILT, "wheel": WHEEL, "motor": FORWARD_MOTOR}
+PRESETS = {"paper": {"preset": "paper"}, "derived": {"preset": "derived", "levels": LEVELS}}
 
 
-def forward_cascade():
-    return design_cascade({"tilt": TILT, "wheel": WHEEL})
+def forward_cascade(preset):
+    return design_cascade(FORWARD, **PRESETS[preset])
 
 
 def closed_loop(cas):
-    return nominal_closed_loop(cas, TILT, WHEEL)
+    return nominal_closed_loop(cas, FORWARD)
 
 
-@pytest.fixture(scope="module")
-def cascade():
-    return design_cascade({"tilt": TILT, "wheel": WHEEL, "psi": PSI})
+@pytest.fixture(scope="module", params=sorted(PRESETS))
+def cascade(request):
+    return design_cascade({**FORWARD, "psi": PSI, **YAW_MOTORS}, **PRESETS[request.param])
 
 
 def test_every_loop_is_stable(cascade):
     for name, poles in cascade.closed_loop_poles().items():
         assert np.abs(poles).max() < 1, name
     # the whole forward-backward loop: nominal plant closed by the exported controller
-    A, _, _ = closed_loop(forward_cascade())
+    A, _, _ = closed_loop(forward_cascade(cascade.preset))
     assert np.abs(np.linalg.eigvals(A)).max() < 1
 
 
-def test_zero_static_error_for_a_wheel_angle_step():
-    A, B, C = closed_loop(forward_cascade())
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+def test_zero_static_error_for_a_wheel_angle_step(preset):
+    A, B, C = closed_loop(forward_cascade(preset))
     dc = (C @ np.linalg.solve(np.eye(len(A)) - A, B))[0, 0]
     assert dc == pytest.approx(1.0, rel=1e-6)  # theta follows r_theta without static error
 
@@ -106,17 +121,24 @@ def test_saturation_and_anti_windup(cascade):
     assert saturated > 0
 
 
-def test_without_yaw_models_u1_equals_u2():
-    cas = design_cascade({"tilt": TILT, "wheel": WHEEL})
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+def test_without_yaw_models_u1_equals_u2(preset):
+    cas = forward_cascade(preset)
     assert not cas.has_yaw and "no yaw models" in cas.notes[0]
     _, _, C, D = cas.state_space()
     np.testing.assert_allclose(C[0], C[1])
     np.testing.assert_allclose(D[0], D[1])
 
 
-def test_no_design_without_tilt_or_wheel():
+def test_no_design_without_the_models_a_preset_needs():
     with pytest.raises(sysid.InputError, match="wheel"):
-        design_cascade({"tilt": TILT})
+        design_cascade({"tilt": TILT}, preset="paper")
+    with pytest.raises(sysid.InputError, match="motor"):
+        design_cascade({"tilt": TILT, "wheel": WHEEL}, preset="derived", levels=LEVELS)
+    with pytest.raises(sysid.InputError, match="signal levels"):
+        design_cascade(FORWARD, preset="derived")
+    with pytest.raises(sysid.OptionError, match="derived"):
+        design_cascade(FORWARD, preset="papr")
 
 
 def test_controller_json_has_every_gain(cascade):
@@ -132,6 +154,31 @@ def test_controller_json_has_every_gain(cascade):
 
 
 def test_options_are_used():
-    cas = design_cascade({"tilt": TILT, "wheel": WHEEL}, options=CascadeOptions(r_phidot=30.0))
-    base = design_cascade({"tilt": TILT, "wheel": WHEEL})
+    cas = design_cascade(FORWARD, options=CascadeOptions(r_phidot=30.0))
+    base = design_cascade(FORWARD, preset="paper")
+    assert cas.preset == "custom"
     assert np.linalg.norm(cas.tilt.K) < np.linalg.norm(base.tilt.K)  # a heavier control weight, smaller gains
+    with pytest.raises(sysid.OptionError, match="bj"):
+        CascadeOptions(thetadot_plant="wheel")
+    with pytest.raises(sysid.InputError, match="r_phidot"):
+        CascadeOptions(r_phidot=-1.0)
+
+
+def test_derived_preset_follows_its_stated_rules():
+    from sysid.design.presets import PID_BANDWIDTH_RATIO, SIGMA_FACTOR, THETADOT_INTEGRAL_BANDWIDTH, YAW_BANDWIDTH
+
+    cas = design_cascade({**FORWARD, "psi": PSI, **YAW_MOTORS}, preset="derived", levels=LEVELS)
+    o = cas.options
+    # Bryson's rule on SIGMA_FACTOR x the signal levels, and the actuator limit for u
+    assert o.q_phidot_output == pytest.approx(1 / (SIGMA_FACTOR * LEVELS["phi_dot"]) ** 2)
+    assert o.r_phidot == pytest.approx(1 / o.u_limit**2)
+    assert o.q_thetadot_output == pytest.approx(1 / (SIGMA_FACTOR * LEVELS["theta_dot"]) ** 2)
+    assert o.q_thetadot_integral == pytest.approx(THETADOT_INTEGRAL_BANDWIDTH**2 * o.q_thetadot_output)
+    assert o.kf_phidot_rv == TILT.noise_variance and o.kf_thetadot_rv == FORWARD_MOTOR.noise_variance
+    assert not o.phidot_integral and o.thetadot_plant == "motor" and o.pid_ki == 0 and o.pid_kd == 0
+    # Kp from the bandwidth of the theta_dot loop actually designed
+    assert o.pid_kp == pytest.approx(PID_BANDWIDTH_RATIO * cas.thetadot_bandwidth(), rel=1e-9)
+    # PI_psi: crossover YAW_BANDWIDTH of g Kp / s, g = K_psi2 K_2 - K_psi1 K_1
+    g = 0.2009 * MOTOR[0] + 0.2004 * MOTOR[0]
+    assert o.pi_psi_kp == pytest.approx(YAW_BANDWIDTH / g) and o.pi_psi_ki == pytest.approx(o.pi_psi_kp * 0.2)
+    assert cas.to_dict()["derivation"]["signal_levels"] == LEVELS

@@ -51,7 +51,7 @@ def test_identify_skips_what_the_logs_do_not_support(logs, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "skipped tilt: no balance logs" in text and "skipped wheel: no balance logs" in text
     doc = json.loads((tmp_path / "o" / "models.json").read_text())
-    assert "tilt" not in doc["models"] and {s["model"] for s in doc["skipped"]} == {"tilt", "wheel"}
+    assert "tilt" not in doc["models"] and {s["model"] for s in doc["skipped"]} == {"tilt", "wheel", "motor"}
 
 
 def test_validate_saved_models_on_new_logs(logs, tmp_path, capsys):
@@ -92,5 +92,5 @@ def test_models_json_round_trip_through_load_models(logs, tmp_path):
     d, bal, yaw = logs
     identify_main([str(bal), str(yaw), "--out", str(tmp_path / "o")])
     models = sysid.load_models(tmp_path / "o" / "models.json")
-    assert set(models) == {"tilt", "wheel", "theta1_u1", "theta2_u2", "psi"}
+    assert set(models) == {"tilt", "wheel", "motor", "theta1_u1", "theta2_u2", "psi"}
     assert models["psi"].nu == 2 and np.all(np.isfinite(models["tilt"].A))

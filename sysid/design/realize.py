@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Realization", "realize"]
+__all__ = ["Realization", "realize", "realize_process"]
 
 
 @dataclass(frozen=True)
@@ -82,3 +82,30 @@ def realize(model, *, unit_noise=True, balanced=True):
         s = np.sqrt(lam)
         return Realization(A, B, C, K * s, s, 1.0, model.Ts)
     return Realization(A, B, C, K, 1.0, lam, model.Ts)
+
+
+def realize_process(model, input=0):  # noqa: A002 - the name ProcessModel uses
+    """State space ``(A, B, C)`` of input ``input`` of a first-order process model.
+
+    The exact ZOH discretisation ``B(q^-1)/F(q^-1)`` of ``K e^{-delay p}/(Tp + 1)``
+    (:meth:`sysid.models.ProcessModel.discrete`, fractional delays included) in controllable
+    canonical form; the delay samples are states, so ``C B = 0`` when the delay is at least one
+    sample and the realisation has no feedthrough unless the model has neither delay nor lag.
+
+    Returns
+    -------
+    A, B, C, D : ndarray
+    """
+    b, f = model.discrete(input)
+    n = max(len(b), len(f))
+    b = np.concatenate((b, np.zeros(n - len(b)))) / f[0]
+    f = np.concatenate((f, np.zeros(n - len(f)))) / f[0]
+    m = n - 1
+    A = np.zeros((m, m))
+    A[0, :] = -f[1:]
+    A[1:, :-1] = np.eye(m - 1)
+    B = np.zeros((m, 1))
+    B[0, 0] = 1.0
+    C = (b[1:] - b[0] * f[1:])[None, :]
+    D = np.array([[b[0]]])
+    return A, B, C, D

@@ -32,7 +32,7 @@ import numpy as np
 from ..errors import InputError
 from .realize import realize
 from .reduce import balanced_reduction
-from .riccati import dlqr, kalman_current
+from .servo import lqg_servo
 
 __all__ = ["TiltLoop", "design_tilt_loop"]
 
@@ -46,11 +46,11 @@ class TiltLoop:
     A, B, C, J : ndarray
         Realisation (1) of the tilt model.
     K, K_i : ndarray, float
-        LQR gains: ``u = K_i x_i - K x_hat``.
+        LQR gains: ``u = K_i x_i - K x_hat`` (``u = K_r r_phidot - K x_hat`` without integral action).
     L : ndarray
         KF_phidot gain ``K_KF_phidot``.
     A_cl, G_cl, C_cl : ndarray
-        Closed loop (13), ``r_phidot -> phi_dot``.
+        Closed loop (13), ``r_phidot -> phi_dot`` (states ``[x, x_hat]`` without integral action).
     reduced : ReducedModel
         (14): two states, matched DC.
     reduction_error : float
@@ -75,6 +75,16 @@ class TiltLoop:
     error_band: float
     T0: float
     weights: dict
+    servo: object = None  # the Servo (gains, closed loop with the duty u as a second output)
+
+    @property
+    def K_r(self):
+        """Reference feedforward (0 with the paper's integral action)."""
+        return self.servo.K_r
+
+    @property
+    def integral(self):
+        return self.servo.integral
 
     def closed_loop_poles(self):
         return np.linalg.eigvals(self.A_cl)
@@ -90,52 +100,25 @@ def _freq(A, B, C, D, omega, Ts):
     return np.array([(C @ np.linalg.solve(zz * np.eye(n) - A, B))[0, 0] + np.asarray(D).ravel()[0] for zz in z])
 
 
-def integral_lqg(A, B, C, J, T0, *, q_integral, q_output, r, kf_rv, Dv=1.0):
-    """LQR with integral action on the output plus a current-estimate Kalman filter, and the closed loop.
-
-    Plant ``x+ = A x + B w + J v``, ``y = C x`` (no feedthrough); control ``w = K_i x_i - K x_hat``,
-    ``x_i+ = x_i + T0 (r - C x_hat)``.  Used for both loops of the cascade (eqs. (3)-(13) and
-    (15)-(18)).
-
-    Returns
-    -------
-    K, K_i, L, A_cl, G_cl, C_cl
-    """
-    n = A.shape[0]
-    Abar = np.block([[np.ones((1, 1)), -T0 * C], [np.zeros((n, 1)), A]])
-    Bbar = np.vstack((np.zeros((1, 1)), B))
-    Q = np.zeros((n + 1, n + 1))
-    Q[0, 0] = q_integral
-    Q[1:, 1:] = q_output * C.T @ C
-    g = dlqr(Abar, Bbar, Q, np.array([[r]]))
-    K_i, K = -g.K[0, 0], g.K[:, 1:]
-    kf = kalman_current(A, C, J @ J.T * Dv, kf_rv)
-    L = kf.L
-    LCA = L @ C @ A
-    A_cl = np.block([
-        [np.ones((1, 1)), np.zeros((1, n)), -T0 * C],
-        [B * K_i, A, -B @ K],
-        [B * K_i, LCA, A - B @ K - LCA],
-    ])
-    G_cl = np.vstack(([[T0]], np.zeros((2 * n, 1))))
-    C_cl = np.hstack((np.zeros((1, 1)), C, np.zeros((1, n))))
-    return K, float(K_i), L, A_cl, G_cl, C_cl
-
-
-def design_tilt_loop(tilt_model, *, q_integral=4000.0, q_output=2.0, r=3.0, kf_rv=1e-5, reduced_order=2,
-                     error_band=None):
+def design_tilt_loop(tilt_model, *, integral=True, q_integral=4000.0, q_output=2.0, r=3.0, kf_rv=1e-5,
+                     reduced_order=2, error_band=None, integrate="estimate"):
     """Design LQR_phidot + KF_phidot on an identified tilt model and reduce the loop to (14).
 
     Parameters
     ----------
     tilt_model : PolynomialModel
         ``u -> phi_dot`` (ARMAX in the paper).
+    integral : bool
+        The paper's integral state on ``phi_dot`` (True), or the LQ tracker without it (False,
+        see :mod:`sysid.design.servo`).
     q_integral, q_output, r : float
         ``Q = diag(q_integral, q_output C'C)``, ``R = r`` (the paper: 4000, 2, 3).
     kf_rv : float
-        Measurement-noise variance of KF_phidot (the paper: 1e-5).
+        Measurement-noise variance of KF_phidot, (rad/s)^2 (the paper: 1e-5).
     reduced_order : int
         States of (14) (the paper: 2).
+    integrate : {"estimate", "measurement"}
+        What the integral state integrates (the paper: the estimate, eq. (9)).
     error_band : float, optional
         Band (rad/s) over which the reduction error is reported; default a tenth of Nyquist.
 
@@ -146,15 +129,16 @@ def design_tilt_loop(tilt_model, *, q_integral=4000.0, q_output=2.0, r=3.0, kf_r
     rz = realize(tilt_model)
     A, B, C, J = rz.A, rz.B, rz.C, rz.J
     T0 = tilt_model.Ts
-    K, K_i, L, A_cl, G_cl, C_cl = integral_lqg(A, B, C, J, T0, q_integral=q_integral, q_output=q_output, r=r,
-                                               kf_rv=kf_rv, Dv=rz.Dv)
-    if np.abs(np.linalg.eigvals(A_cl)).max() >= 1:
+    sv = lqg_servo(A, B, C, J, T0, integral=integral, q_integral=q_integral, q_output=q_output, r=r, kf_rv=kf_rv,
+                   Dv=rz.Dv, integrate=integrate)
+    if not sv.stable:
         raise InputError("LQR_phidot + KF_phidot do not stabilise the tilt model: check the model and weights")
-    red = balanced_reduction(A_cl, G_cl, C_cl, np.zeros((1, 1)), reduced_order, Ts=T0, method="matchdc")
+    red = balanced_reduction(sv.A_cl, sv.G_cl, sv.C_y, np.zeros((1, 1)), reduced_order, Ts=T0, method="matchdc")
     band = error_band or 0.1 * np.pi / T0
-    err = reduction_error(A_cl, G_cl, C_cl, red, T0, band)
-    return TiltLoop(A, B, C, J, K, K_i, L, A_cl, G_cl, C_cl, red, err, float(band), T0,
-                    {"q_integral": q_integral, "q_output": q_output, "r": r, "kf_rv": kf_rv})
+    err = reduction_error(sv.A_cl, sv.G_cl, sv.C_y, red, T0, band)
+    return TiltLoop(A, B, C, J, sv.K, sv.K_i, sv.L, sv.A_cl, sv.G_cl, sv.C_y, red, err, float(band), T0,
+                    {"integral": integral, "q_integral": q_integral, "q_output": q_output, "r": r, "kf_rv": kf_rv},
+                    sv)
 
 
 def reduction_error(A, B, C, red, T0, band):

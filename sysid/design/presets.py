@@ -1,0 +1,134 @@
+r"""Presets of the cascade design: the paper's numbers, and weights derived from the robot at hand.
+
+``"paper"`` -- :class:`~sysid.design.cascade.CascadeOptions` defaults: the paper's weights,
+its integral state on ``phi_dot`` and its ``theta_dot`` plant (14) x BJ.  They were tuned for
+the paper's robot and signal units.
+
+``"derived"`` (default) -- every number from the identified models and the signal levels of the
+balance logs (``sigma_x``: standard deviation of signal ``x`` after detrending), with Bryson's
+rule (a weight is one over the square of the largest acceptable value) and the maxima
+``x_max = SIGMA_FACTOR sigma_x``:
+
+- LQR_phidot: no integral state (the tilt model's ``u -> phi_dot`` has a zero at ``z = 1``;
+  see the README, "Controller design"), ``Q = C'C / phidot_max^2``, ``R = 1 / u_limit^2``;
+  KF_phidot: the identified noise model (process noise ``J J'``, measurement variance the
+  innovation variance ``lambda`` of the tilt model), i.e. the model's own predictor.
+- LQR_thetadot on the ``"motor"`` plant: ``Q = diag((w_i / thetadot_max)^2, 1 / thetadot_max^2)``
+  with the integral bandwidth ``w_i = THETADOT_INTEGRAL_BANDWIDTH`` (the integral state's
+  largest value is ``thetadot_max / w_i``), ``R = 1 / phidot_max^2`` (``r_phidot`` is a tilt
+  rate); KF_thetadot: measurement variance the motor model's noise variance, process noise
+  ``sigma_u^2`` at the duty.
+  Its integrator integrates the measured ``theta_dot`` (``integrate="measurement"``): the
+  paper's integral of the estimate leaves a static wheel-angle error under a constant gyro bias
+  (about 0.07 rad for a 5 mrad/s bias on the simulated NXTway), because KF_thetadot's model
+  cannot explain the duty the bias causes in the inner loop.
+- PID_theta: ``Kp = PID_BANDWIDTH_RATIO w_b`` with ``w_b`` the -3 dB bandwidth of the designed
+  ``theta_dot`` loop, so the wheel-angle loop crosses over below it; ``Ki = Kd = 0`` because the
+  ``theta_dot`` loop's integrator already gives zero static error in ``theta`` (the same
+  redundancy as the paper's integral of ``phi_dot``) and it damps ``theta`` itself.
+- PI_psi (with yaw models): crossover ``YAW_BANDWIDTH``: ``Kp = w_psi / g`` with the yaw gain
+  ``g = K_psi2 K_2 - K_psi1 K_1`` (rad/s of ``psi_dot`` per duty of ``u_t``, from the motor and
+  yaw-rate models), ``Ki = Kp w_psi / 10``; KF_psi: measurement variance the yaw-rate model's
+  noise variance, ``D_theta`` the wheel-rate models' noise variance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["PRESETS", "SIGMA_FACTOR", "THETADOT_INTEGRAL_BANDWIDTH", "PID_BANDWIDTH_RATIO", "YAW_BANDWIDTH",
+           "derived_options"]
+
+PRESETS = ("derived", "paper")
+SIGMA_FACTOR = 3.0
+THETADOT_INTEGRAL_BANDWIDTH = 3.0  # rad/s
+PID_BANDWIDTH_RATIO = 0.25
+YAW_BANDWIDTH = 2.0  # rad/s
+
+LEVEL_SIGNALS = ("u", "phi_dot", "theta_dot")
+
+
+def _levels(levels):
+    if levels is None:
+        raise InputError("the 'derived' preset needs the signal levels of the balance logs (models.json "
+                         "'signal_levels', written by identify); use preset='paper' or explicit options")
+    missing = [k for k in LEVEL_SIGNALS if k not in levels]
+    if missing:
+        raise InputError(f"signal_levels lacks {', '.join(missing)}; expected standard deviations of "
+                         f"{', '.join(LEVEL_SIGNALS)}")
+    out = {k: float(levels[k]) for k in LEVEL_SIGNALS}
+    bad = [k for k, v in out.items() if not (np.isfinite(v) and v > 0)]
+    if bad:
+        raise InputError(f"signal_levels must be positive standard deviations; got {', '.join(bad)} = "
+                         f"{', '.join(str(out[k]) for k in bad)}")
+    return out
+
+
+def derived_options(models, levels):
+    """The ``"derived"`` preset's :class:`CascadeOptions` for these models, and how each number came.
+
+    Parameters
+    ----------
+    models : dict
+        As for :func:`~sysid.design.cascade.design_cascade`; needs ``tilt`` and ``motor``.
+    levels : dict
+        Standard deviations of ``u`` (duty), ``phi_dot`` and ``theta_dot`` (rad/s) in the balance logs.
+
+    Returns
+    -------
+    options : CascadeOptions
+    rule : dict
+        The inputs and rules used (written to controller.json as ``derivation``).
+    """
+    from .cascade import CascadeOptions, design_loops, loop_bandwidth
+
+    lv = _levels(levels)
+    if "tilt" not in models or "motor" not in models:
+        raise InputError("the 'derived' preset needs the tilt (u -> phi_dot) and motor (u -> theta_dot) models "
+                         "from balance logs")
+    base = CascadeOptions()
+    u_max = base.u_limit
+    phid_max = SIGMA_FACTOR * lv["phi_dot"]
+    thd_max = SIGMA_FACTOR * lv["theta_dot"]
+    o = replace(
+        base,
+        phidot_integral=False, q_phidot_integral=0.0, q_phidot_output=1 / phid_max**2, r_phidot=1 / u_max**2,
+        kf_phidot_rv=float(models["tilt"].noise_variance),
+        thetadot_plant="motor", integrate="measurement",
+        q_thetadot_integral=(THETADOT_INTEGRAL_BANDWIDTH / thd_max) ** 2, q_thetadot_output=1 / thd_max**2,
+        r_thetadot=1 / phid_max**2, kf_thetadot_rv=float(models["motor"].noise_variance),
+        kf_thetadot_qw=lv["u"] ** 2,
+        pid_ki=0.0, pid_kd=0.0,
+    )
+    _, _, sv = design_loops(models, replace(o, pid_kp=1.0))
+    w_b = loop_bandwidth(sv.A_cl, sv.G_cl, sv.C_y, models["tilt"].Ts)
+    o = replace(o, pid_kp=PID_BANDWIDTH_RATIO * w_b)
+    rule = {
+        "preset": "derived",
+        "signal_levels": lv,
+        "maxima": {"u": u_max, "phi_dot": phid_max, "theta_dot": thd_max,
+                   "rule": f"Bryson: weight = 1/max^2, max = {SIGMA_FACTOR:g} x standard deviation in the logs"},
+        "thetadot_integral_bandwidth_rad_s": THETADOT_INTEGRAL_BANDWIDTH,
+        "thetadot_bandwidth_rad_s": w_b,
+        "pid_rule": f"Kp = {PID_BANDWIDTH_RATIO:g} x theta_dot loop bandwidth; Ki = Kd = 0",
+    }
+    yaw = ("psi", "theta1_u1", "theta2_u2")
+    if all(k in models for k in yaw):
+        psi, m1, m2 = (models[k] for k in yaw)
+        g = psi.K[1] * m2.K[0] - psi.K[0] * m1.K[0]
+        if not g > 0:
+            raise InputError(f"the yaw models give a yaw gain g = K_psi2 K_2 - K_psi1 K_1 = {g:.4g} <= 0 "
+                             "(psi_dot per duty of u_t); check the sign convention of the yaw logs")
+        kp = YAW_BANDWIDTH / g
+        o = replace(o, pi_psi_kp=kp, pi_psi_ki=kp * YAW_BANDWIDTH / 10,
+                    kf_psi_rv=float(psi.noise_variance) if psi.noise_variance > 0 else base.kf_psi_rv,
+                    D_theta=float(np.mean([m1.noise_variance, m2.noise_variance])) or base.D_theta)
+        rule.update(yaw_gain=g, yaw_bandwidth_rad_s=YAW_BANDWIDTH,
+                    pi_psi_rule="Kp = yaw bandwidth / yaw gain, Ki = Kp x bandwidth / 10")
+    else:
+        rule["pi_psi_rule"] = "yaw models incomplete: the paper's PI_psi numbers"
+    return o, rule
