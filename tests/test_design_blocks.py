@@ -87,21 +87,74 @@ def test_current_estimate_kalman_filter_equations_11_12():
     assert np.abs(np.linalg.eigvals(err_dyn)).max() < 1
 
 
-def simulate_tilt_loop(loop, r, n):
-    """Eqs. (1), (9), (10) step by step on the nominal plant (no noise): phi_dot for a reference r."""
-    A, B, C, K, Ki, L, T0 = loop.A, loop.B, loop.C, loop.K, loop.K_i, loop.L, loop.T0
+def simulate_tilt_loop(loop, r, n, *, A=None, B=None, C=None, K_r=0.0, measured=False):
+    """Eqs. (1), (9), (10) step by step on the nominal plant (no noise): the output for a reference r.
+
+    ``u = K_i x_i + K_r r - K x_hat``; the integrator takes ``r - C x_hat`` (the paper) or, with
+    ``measured``, ``r - y``.
+    """
+    A = loop.A if A is None else A
+    B = loop.B if B is None else B
+    C = loop.C if C is None else C
+    K, Ki, L, T0 = loop.K, loop.K_i, loop.L, TS
     x = np.zeros(A.shape[0])
     xh = np.zeros(A.shape[0])
     xi = 0.0
     out = np.empty(n)
     for k in range(n):
         out[k] = (C @ x)[0]
-        u = Ki * xi - (K @ xh)[0]
-        xi = xi + T0 * (r[k] - (C @ xh)[0])
+        u = Ki * xi + K_r * r[k] - (K @ xh)[0]
+        xi = xi + T0 * (r[k] - (out[k] if measured else (C @ xh)[0]))
         x_next = A @ x + B[:, 0] * u
         xh = A @ xh + B[:, 0] * u + L[:, 0] * ((C @ x_next)[0] - (C @ B)[0, 0] * u - (C @ A @ xh)[0])
         x = x_next
     return out
+
+
+def servo_output(sv, r):
+    x = np.zeros(len(sv.A_cl))
+    y = np.empty(len(r))
+    for k in range(len(r)):
+        y[k] = (sv.C_y @ x)[0]
+        x = sv.A_cl @ x + sv.G_cl[:, 0] * r[k]
+    return y
+
+
+@pytest.mark.parametrize("integral, integrate", [(True, "estimate"), (True, "measurement"), (False, "estimate")])
+def test_servo_closed_loop_equals_its_step_by_step_law(integral, integrate):
+    from sysid.design import lqg_servo
+
+    t = realize(sysid.PolynomialModel(A=ARMAX_A, B=ARMAX_B, C=ARMAX_C, Ts=TS, noise_variance=0.01))
+    sv = lqg_servo(t.A, t.B, t.C, t.J, TS, integral=integral, q_integral=4000.0, q_output=2.0, r=3.0, kf_rv=1e-5,
+                   integrate=integrate)
+    assert sv.stable
+    r = np.random.default_rng(1).standard_normal(400)
+    y_loop = simulate_tilt_loop(sv, r, 400, A=t.A, B=t.B, C=t.C, K_r=sv.K_r, measured=integrate == "measurement")
+    np.testing.assert_allclose(servo_output(sv, r), y_loop, atol=1e-9 * np.abs(y_loop).max())
+    dc = (sv.C_y @ np.linalg.solve(np.eye(len(sv.A_cl)) - sv.A_cl, sv.G_cl))[0, 0]
+    if integral:
+        assert dc == pytest.approx(1.0, rel=1e-9)  # integral action: unit DC gain either way
+    else:
+        # no integral: the reference gain makes the loop's peak gain one
+        from sysid.design.frequency import frequency_grid, ss_freqresp
+
+        peak = np.abs(ss_freqresp(sv.A_cl, sv.G_cl, sv.C_y, 0.0, frequency_grid(TS), TS)).max()
+        assert peak == pytest.approx(1.0, rel=1e-9)
+
+
+def test_integral_state_on_a_plant_with_a_zero_at_one_has_no_riccati_solution():
+    # u -> phi_dot of a balancing robot: B(1) = 0.  The integral of phi_dot duplicates the tilt angle,
+    # the integrator's mode at z = 1 is uncontrollable, and (8) has no stabilising solution.
+    from sysid.design import lqg_servo
+
+    B = np.convolve(ARMAX_B, [1.0, -1.0])  # B(q) (1 - q^-1)
+    t = realize(sysid.PolynomialModel(A=ARMAX_A, B=B, C=ARMAX_C, Ts=TS, noise_variance=0.01))
+    with pytest.raises(sysid.InputError, match="Riccati"):
+        lqg_servo(t.A, t.B, t.C, t.J, TS, integral=True, q_integral=4000.0, q_output=2.0, r=3.0, kf_rv=1e-5)
+    sv = lqg_servo(t.A, t.B, t.C, t.J, TS, integral=False, q_output=2.0, r=3.0, kf_rv=1e-5)
+    assert sv.stable
+    dc = (sv.C_y @ np.linalg.solve(np.eye(len(sv.A_cl)) - sv.A_cl, sv.G_cl))[0, 0]
+    assert abs(dc) < 1e-9  # the zero stays: no reference gain holds a constant tilt rate
 
 
 def test_tilt_loop_13_is_stable_tracks_and_matches_eqs_9_10():

@@ -42,14 +42,14 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import InputError, check_choice
+from .frequency import bandwidth
 from .realize import realize, realize_process
 from .riccati import kalman_current
 from .servo import INTEGRATE, lqg_servo
 from .tilt import design_tilt_loop
 
 __all__ = ["CascadeOptions", "THETADOT_PLANTS", "Cascade", "design_cascade", "design_loops", "CascadeController",
-           "CONTROLLER_INPUTS", "CONTROLLER_OUTPUTS", "forward_plant", "close_forward_loop", "nominal_closed_loop",
-           "loop_bandwidth"]
+           "CONTROLLER_INPUTS", "CONTROLLER_OUTPUTS", "forward_plant", "close_forward_loop", "nominal_closed_loop"]
 
 CONTROLLER_INPUTS = ("r_theta", "r_psi", "theta", "theta_dot", "phi_dot", "psi_dot", "theta1_dot", "theta2_dot")
 CONTROLLER_OUTPUTS = ("u1", "u2")
@@ -223,7 +223,7 @@ class Cascade:
     def thetadot_bandwidth(self):
         """-3 dB bandwidth (rad/s) of the designed theta_dot loop, ``r_thetadot -> theta_dot``."""
         sv = self.thetadot_loop
-        return loop_bandwidth(sv.A_cl, sv.G_cl, sv.C_y, self.T0)
+        return bandwidth(sv.A_cl, sv.G_cl, sv.C_y, self.T0)
 
     def to_dict(self):
         red = self.tilt.reduced
@@ -264,17 +264,6 @@ class Cascade:
             "closed_loop_poles_max_modulus": {k: float(np.abs(v).max()) for k, v in self.closed_loop_poles().items()},
         }
         return d
-
-
-def loop_bandwidth(A, B, C, T0):
-    """-3 dB bandwidth (rad/s) of a discrete SISO loop with unit DC gain (Nyquist if never below)."""
-    w = np.geomspace(1e-3, np.pi / T0, 2000)
-    z = np.exp(1j * w * T0)
-    n = A.shape[0]
-    mag = np.array([abs((C @ np.linalg.solve(zz * np.eye(n) - A, B))[0, 0]) for zz in z])
-    dc = mag[0]
-    below = np.nonzero(mag < dc / np.sqrt(2))[0]
-    return float(w[below[0]]) if below.size else float(np.pi / T0)
 
 
 def _yaw_filter(psi_model, T0, opts):

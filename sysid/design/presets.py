@@ -84,7 +84,8 @@ def derived_options(models, levels):
     rule : dict
         The inputs and rules used (written to controller.json as ``derivation``).
     """
-    from .cascade import CascadeOptions, design_loops, loop_bandwidth
+    from .cascade import CascadeOptions, design_loops
+    from .frequency import bandwidth
 
     lv = _levels(levels)
     if "tilt" not in models or "motor" not in models:
@@ -105,7 +106,7 @@ def derived_options(models, levels):
         pid_ki=0.0, pid_kd=0.0,
     )
     _, _, sv = design_loops(models, replace(o, pid_kp=1.0))
-    w_b = loop_bandwidth(sv.A_cl, sv.G_cl, sv.C_y, models["tilt"].Ts)
+    w_b = bandwidth(sv.A_cl, sv.G_cl, sv.C_y, models["tilt"].Ts)
     o = replace(o, pid_kp=PID_BANDWIDTH_RATIO * w_b)
     rule = {
         "preset": "derived",

@@ -38,17 +38,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from .frequency import peak_gain
 from .riccati import dlqr, kalman_current
 
-__all__ = ["Servo", "lqg_servo", "peak_gain"]
-
-
-def peak_gain(A, B, C, T0, *, n_grid=4000):
-    """Largest ``|C (zI - A)^-1 B|`` on the unit circle, ``z = e^{j w T0}``, ``w`` log-spaced to Nyquist."""
-    w = np.geomspace(1e-3, np.pi / T0, n_grid)
-    z = np.exp(1j * w * T0)
-    n = A.shape[0]
-    return float(max(abs((C @ np.linalg.solve(zz * np.eye(n) - A, B))[0, 0]) for zz in z))
+__all__ = ["Servo", "lqg_servo", "INTEGRATE"]
 
 
 @dataclass(frozen=True)

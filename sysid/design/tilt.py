@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from .frequency import ss_freqresp
 from .realize import realize
 from .reduce import balanced_reduction
 from .servo import lqg_servo
@@ -91,13 +92,7 @@ class TiltLoop:
 
     def closed_loop_response(self, omega):
         """Frequency response of (13) at ``omega`` (rad/s)."""
-        return _freq(self.A_cl, self.G_cl, self.C_cl, 0.0, omega, self.T0)
-
-
-def _freq(A, B, C, D, omega, Ts):
-    z = np.exp(1j * np.asarray(omega, float) * Ts)
-    n = A.shape[0]
-    return np.array([(C @ np.linalg.solve(zz * np.eye(n) - A, B))[0, 0] + np.asarray(D).ravel()[0] for zz in z])
+        return ss_freqresp(self.A_cl, self.G_cl, self.C_cl, 0.0, omega, self.T0)
 
 
 def design_tilt_loop(tilt_model, *, integral=True, q_integral=4000.0, q_output=2.0, r=3.0, kf_rv=1e-5,
@@ -144,6 +139,6 @@ def design_tilt_loop(tilt_model, *, integral=True, q_integral=4000.0, q_output=2
 def reduction_error(A, B, C, red, T0, band):
     """Largest relative error of a reduced model against the full one on 1e-3 .. ``band`` rad/s."""
     w = np.geomspace(1e-3, band, 200)
-    full = _freq(A, B, C, 0.0, w, T0)
-    approx = _freq(red.A, red.B, red.C, red.D, w, T0)
+    full = ss_freqresp(A, B, C, 0.0, w, T0)
+    approx = ss_freqresp(red.A, red.B, red.C, red.D, w, T0)
     return float(np.max(np.abs(approx - full) / np.maximum(np.abs(full), 1e-12)))

@@ -1,0 +1,97 @@
+"""The controller `identify` designs (default preset) balances and tracks on both simulated robots.
+
+For each robot of the simulator: simulate closed-loop logs (with link faults), run ``identify``,
+and close the exported controller on the robot -- its linearisation (exact loop poles, static
+gain, step response) and the nonlinear simulator with noisy, biased, quantised sensors.  The
+truth here is the simulator's robot, which the design never sees.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+import sysid
+from sysid.cli import identify_main
+from sysid.design.cascade import close_forward_loop, design_cascade
+from sysid.identify import load_signal_levels
+from sysid.sim import ROBOTS, SAMPLE_FAULTS, ExperimentConfig, RobotFell, SensorParams, simulate
+from sysid.sim.linear import planar_measurement_model
+
+TS = 0.005
+STEP = 0.5  # rad, wheel angle
+QUIET = SensorParams(gyro_noise_std=0.0, gyro_bias_b=0.0, gyro_bias_init_std=0.0, tilt_noise_std=0.0,
+                     encoder_cpr=2**24)
+
+
+@pytest.fixture(scope="module", params=sorted(ROBOTS))
+def designed(request, tmp_path_factory):
+    robot = request.param
+    d = tmp_path_factory.mktemp(robot)
+    logs = [
+        simulate(ExperimentConfig(experiment="balance", seconds=60, robot=robot, link=SAMPLE_FAULTS),
+                 seed=21).write(d / "balance.csv"),
+        simulate(ExperimentConfig(experiment="yaw", seconds=30, robot=robot, amplitude=20, band=(0, 0.1),
+                                  link=SAMPLE_FAULTS), seed=22).write(d / "yaw.csv"),
+    ]
+    out = d / "out"
+    assert identify_main([*map(str, logs), "--out", str(out), "--no-uncertainty"]) == 0
+    doc = json.loads((out / "controller.json").read_text())
+    # reproducible from models.json alone: the same controller
+    cas = design_cascade(sysid.load_models(out / "models.json"), levels=load_signal_levels(out / "models.json"))
+    np.testing.assert_allclose(np.array(doc["state_space"]["A"]), cas.state_space()[0], rtol=1e-9, atol=1e-12)
+    assert doc["preset"] == "derived"
+    return robot, cas, sysid.load_models(out / "models.json")
+
+
+def step_response(A, B, C, Cu, Du, n):
+    x = np.zeros(len(A))
+    th, u = np.empty(n), np.empty(n)
+    for k in range(n):
+        th[k], u[k] = (C @ x)[0] * STEP, (Cu @ x)[0] * STEP + Du[0, 0] * STEP
+        x = A @ x + B[:, 0]
+    return th, u
+
+
+def test_stable_and_tracks_on_the_linearised_robot(designed):
+    robot, cas, _ = designed
+    A, B, C, Cu, Du = close_forward_loop(cas, *planar_measurement_model(robot))
+    assert np.abs(np.linalg.eigvals(A)).max() < 1
+    dc = (C @ np.linalg.solve(np.eye(len(A)) - A, B))[0, 0]
+    assert dc == pytest.approx(1.0, rel=1e-6)  # no static error: exact, from the loop's DC gain
+    th, u = step_response(A, B, C, Cu, Du, int(20 / TS))
+    assert np.abs(u).max() <= cas.options.u_limit
+    assert np.abs(th[int(10 / TS):] - STEP).max() < 0.02 * STEP  # settled within 2 % after 10 s
+
+
+def run(cas, robot, sensors, seconds, r_psi=0.0, seed=3):
+    return simulate(ExperimentConfig(experiment="balance", seconds=seconds, robot=robot, excitation="none",
+                                     sensors=sensors), seed=seed, controller=cas.controller(),
+                    reference=lambda t: (STEP if t >= 1.0 else 0.0, r_psi if t >= 1.0 else 0.0))
+
+
+def test_balances_and_tracks_on_the_nonlinear_robot(designed):
+    robot, cas, _ = designed
+    # sensors without noise, bias or quantisation: the step is tracked without static error
+    res = run(cas, robot, QUIET, 25.0, r_psi=0.3)
+    theta = res.states[:, 0] - res.states[:, 1]  # the encoder angle the controller regulates
+    assert abs(theta[-1] - STEP) < 0.02 * STEP
+    assert abs(res.states[-1, 2] - 0.3) < 0.1 * 0.3  # yaw: KF_psi absorbs the models' error as bias
+    duties = np.r_[res.signals["u1"], res.signals["u2"]]
+    assert np.abs(duties).max() <= cas.options.u_limit
+    # the simulator's sensors (gyro noise, bias random walk, quantised encoders): it stays up and the
+    # wheel angle wanders about the reference by the bias drift only
+    res = run(cas, robot, SensorParams(), 25.0)
+    theta = res.states[:, 0] - res.states[:, 1]
+    assert abs(theta[int(15 / TS):].mean() - STEP) < 0.1 * STEP
+    assert np.abs(np.r_[res.signals["u1"], res.signals["u2"]]).max() <= cas.options.u_limit
+
+
+def test_the_paper_preset_does_not_balance_these_robots(designed):
+    # README, "Controller design": the paper's weights and structure on the same models
+    robot, _, models = designed
+    paper = design_cascade(models, preset="paper")
+    A, *_ = close_forward_loop(paper, *planar_measurement_model(robot))
+    assert np.abs(np.linalg.eigvals(A)).max() > 1
+    with pytest.raises(RobotFell):
+        run(paper, robot, SensorParams(), 15.0)
