@@ -112,7 +112,7 @@ def _design_into(models, levels, args, files, out):
         print("design: skipped (no tilt model: the cascade needs balance logs)", file=out)
         return
     try:
-        cas = design_cascade(models, preset=args.preset, levels=levels)
+        cas = design_cascade(models, preset=args.preset, levels=levels, u_limit=args.u_limit)
     except InputError as exc:
         print(f"design: not possible with these models ({exc})", file=out)
         return
@@ -203,6 +203,9 @@ def _add_fit_args(p):
     p.add_argument("--no-design", action="store_true", help="skip the controller design")
     p.add_argument("--preset", choices=("derived", "paper"), default="derived",
                    help="weights of the cascade design: derived from the models and logs (default), or the paper's")
+    p.add_argument("--u-limit", type=float, default=50.0, metavar="U",
+                   help="saturation of u1, u2 in the logs' units (default 50, PWM duty; e.g. the battery "
+                        "voltage for logs in volts)")
     p.add_argument("--uncertainty", choices=("multiplicative", "additive"), default="multiplicative",
                    help="form of the uncertainty weights (default multiplicative)")
     p.add_argument("--weight-order", type=int, choices=(1, 2, 3), default=2, help="order of the weights (default 2)")
@@ -253,6 +256,9 @@ def build_parser():
     p.add_argument("models", help="models.json written by identify")
     p.add_argument("--preset", choices=("derived", "paper"), default="derived",
                    help="weights of the cascade design: derived from the models and logs (default), or the paper's")
+    p.add_argument("--u-limit", type=float, default=50.0, metavar="U",
+                   help="saturation of u1, u2 in the logs' units (default 50, PWM duty; e.g. the battery "
+                        "voltage for logs in volts)")
     p.add_argument("--out", default="sysid-out", metavar="DIR", help="output folder (default sysid-out)")
     p.set_defaults(func=_cmd_design)
     p = sub.add_parser("validate", help="fit % and residual tests of saved models on (new) logs")

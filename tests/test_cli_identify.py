@@ -94,3 +94,35 @@ def test_models_json_round_trip_through_load_models(logs, tmp_path):
     models = sysid.load_models(tmp_path / "o" / "models.json")
     assert set(models) == {"tilt", "wheel", "motor", "theta1_u1", "theta2_u2", "psi"}
     assert models["psi"].nu == 2 and np.all(np.isfinite(models["tilt"].A))
+
+
+def test_identify_designs_the_derived_cascade_and_design_runs_alone(logs, tmp_path, capsys):
+    d, bal, yaw = logs
+    out = tmp_path / "o"
+    assert identify_main([str(bal), str(yaw), "--out", str(out), "--no-uncertainty", "--u-limit", "40"]) == 0
+    text = capsys.readouterr().out
+    assert "controller design (preset derived" in text and "NOT STABLE" not in text
+    doc = json.loads((out / "controller.json").read_text())
+    assert doc["preset"] == "derived" and doc["options"]["u_limit"] == 40.0
+    assert doc["nominal_forward_loop_max_pole_modulus"] < 1
+    assert json.loads((out / "models.json").read_text())["signal_levels"]["phi_dot"] > 0
+    # `sysid design` alone, from models.json, with the paper's preset
+    assert main(["design", str(out / "models.json"), "--preset", "paper", "--out", str(tmp_path / "p")]) == 0
+    paper = json.loads((tmp_path / "p" / "controller.json").read_text())
+    assert paper["preset"] == "paper" and paper["options"]["q_phidot_integral"] == 4000.0
+    # and with the default preset: the same controller as identify wrote
+    assert main(["design", str(out / "models.json"), "--u-limit", "40", "--out", str(tmp_path / "d")]) == 0
+    again = json.loads((tmp_path / "d" / "controller.json").read_text())
+    np.testing.assert_allclose(again["state_space"]["A"], doc["state_space"]["A"], rtol=1e-12, atol=0)
+
+
+def test_no_design_flag_and_design_without_balance_models(logs, tmp_path, capsys):
+    d, bal, yaw = logs
+    assert identify_main([str(bal), "--out", str(tmp_path / "a"), "--no-uncertainty", "--no-design"]) == 0
+    assert not (tmp_path / "a" / "controller.json").exists()
+    assert identify_main([str(yaw), "--out", str(tmp_path / "y"), "--no-uncertainty"]) == 0
+    assert "design: skipped" in capsys.readouterr().out
+    assert main(["design", str(tmp_path / "y" / "models.json"), "--out", str(tmp_path / "z")]) == 2
+    err = capsys.readouterr().err
+    assert "no tilt model" in err and "Traceback" not in err
+    assert not (tmp_path / "z").exists()

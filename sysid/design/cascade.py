@@ -344,7 +344,7 @@ def design_loops(models, o, T0=None):
     return tilt, (A, B, C), sv
 
 
-def design_cascade(models, *, preset="derived", options=None, levels=None, T0=None):
+def design_cascade(models, *, preset="derived", options=None, levels=None, u_limit=None, T0=None):
     """Design the cascade from identified models.
 
     Parameters
@@ -361,6 +361,9 @@ def design_cascade(models, *, preset="derived", options=None, levels=None, T0=No
     levels : dict, optional
         Signal levels of the balance logs (``models.json`` ``signal_levels``): standard
         deviations of ``u``, ``phi_dot``, ``theta_dot``.  Needed by ``"derived"``.
+    u_limit : float, optional
+        Saturation of ``u1``, ``u2`` for the presets, in the logs' units (default 50, duty);
+        ``options`` carry their own.
     T0 : float, optional
         Defaults to the tilt model's Ts.
 
@@ -375,9 +378,9 @@ def design_cascade(models, *, preset="derived", options=None, levels=None, T0=No
     if options is not None:
         o, preset = options, "custom"
     elif preset == "paper":
-        o = CascadeOptions()
+        o = CascadeOptions() if u_limit is None else CascadeOptions(u_limit=u_limit)
     else:
-        o, rule = derived_options(models, levels)
+        o, rule = derived_options(models, levels, u_limit=50.0 if u_limit is None else u_limit)
     tilt, (A, B, C), sv = design_loops(models, o, T0)
     T0 = T0 or models["tilt"].Ts
     notes = []

@@ -68,7 +68,7 @@ def _levels(levels):
     return out
 
 
-def derived_options(models, levels):
+def derived_options(models, levels, *, u_limit=50.0):
     """The ``"derived"`` preset's :class:`CascadeOptions` for these models, and how each number came.
 
     Parameters
@@ -77,6 +77,8 @@ def derived_options(models, levels):
         As for :func:`~sysid.design.cascade.design_cascade`; needs ``tilt`` and ``motor``.
     levels : dict
         Standard deviations of ``u`` (duty), ``phi_dot`` and ``theta_dot`` (rad/s) in the balance logs.
+    u_limit : float
+        Saturation of ``u1`` and ``u2`` in the logs' units (duty; volts for the Mini Segway logs).
 
     Returns
     -------
@@ -91,7 +93,9 @@ def derived_options(models, levels):
     if "tilt" not in models or "motor" not in models:
         raise InputError("the 'derived' preset needs the tilt (u -> phi_dot) and motor (u -> theta_dot) models "
                          "from balance logs")
-    base = CascadeOptions()
+    if not (np.isfinite(u_limit) and u_limit > 0):
+        raise InputError(f"u_limit must be a positive number (the duty limit in the logs' units), got {u_limit}")
+    base = CascadeOptions(u_limit=float(u_limit))
     u_max = base.u_limit
     phid_max = SIGMA_FACTOR * lv["phi_dot"]
     thd_max = SIGMA_FACTOR * lv["theta_dot"]
