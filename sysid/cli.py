@@ -125,9 +125,12 @@ def _design_into(models, levels, args, files, out):
           file=out)
     print(f"  PID_theta: Kp = {o.pid_kp:.4g}, Ki = {o.pid_ki:.4g}, Kd = {o.pid_kd:.4g}"
           + (f"; PI_psi: Kp = {o.pi_psi_kp:.4g}, Ki = {o.pi_psi_ki:.4g}" if cas.has_yaw else ""), file=out)
-    print(f"  theta_dot loop bandwidth {cas.thetadot_bandwidth():.3g} rad/s; reduced phi_dot loop (14): "
-          f"{cas.tilt.reduced.order} states, largest relative error {cas.tilt.reduction_error:.3g} below "
-          f"{cas.tilt.error_band:.3g} rad/s", file=out)
+    if o.thetadot_plant == "bj":
+        red = (f"reduced phi_dot loop (14): {cas.tilt.reduced.order} states, largest relative error "
+               f"{cas.tilt.reduction_error:.3g} below {cas.tilt.error_band:.3g} rad/s")
+    else:
+        red = "the theta_dot plant holds the whole phi_dot loop (no reduction (14))"
+    print(f"  theta_dot loop bandwidth {cas.thetadot_bandwidth():.3g} rad/s; {red}", file=out)
     for name, poles in cas.closed_loop_poles().items():
         print(f"  {name}: largest pole modulus {abs(poles).max():.6f}", file=out)
     A_cl, _, _ = nominal_closed_loop(cas, models)
