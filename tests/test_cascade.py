@@ -182,3 +182,13 @@ def test_derived_preset_follows_its_stated_rules():
     g = 0.2009 * MOTOR[0] + 0.2004 * MOTOR[0]
     assert o.pi_psi_kp == pytest.approx(YAW_BANDWIDTH / g) and o.pi_psi_ki == pytest.approx(o.pi_psi_kp * 0.2)
     assert cas.to_dict()["derivation"]["signal_levels"] == LEVELS
+
+
+def test_paper_preset_reproduces_the_paper_orders():
+    # ERRATA: x_thetadot has 6 states (a reduced BJ realisation), (15) 2 + 6 = 8, the filters 9 + 8 = 17
+    cas = forward_cascade("paper")
+    assert cas.tilt.A.shape[0] == 9 and cas.tilt.reduced.order == 2
+    assert cas.thetadot_A.shape[0] == 8
+    assert cas.tilt.A.shape[0] + cas.thetadot_A.shape[0] == 17
+    full = design_cascade(FORWARD, options=CascadeOptions(wheel_order=None))
+    assert full.thetadot_A.shape[0] == 2 + 10

@@ -44,6 +44,7 @@ import numpy as np
 from ..errors import InputError, check_choice
 from .frequency import bandwidth
 from .realize import realize, realize_process
+from .reduce import balanced_reduction
 from .riccati import kalman_current
 from .servo import INTEGRATE, lqg_servo
 from .tilt import design_tilt_loop
@@ -79,6 +80,11 @@ class CascadeOptions:
         or ``r - y`` with the measured ``phi_dot``/``theta_dot`` (see :mod:`sysid.design.servo`).
     thetadot_plant : {"bj", "motor"}
         The plant LQR_thetadot is designed on (see the module docstring).
+    wheel_order : int or None
+        ``"bj"`` plant: reduce the wheel model's realisation (2) (order 10 for BJ(3,3,3,7,1),
+        noise input included) to this many states by balanced truncation; the paper's 6 give its
+        8-state ``theta_dot`` plant (15) and, with the tilt model's 9, its "Kalman filter of 17th
+        order".  None keeps the full realisation.
     q_thetadot_integral, q_thetadot_output, r_thetadot : float
         LQR_thetadot weights; ``r_thetadot`` weighs its output ``r_phidot``.
     kf_thetadot_rv : float
@@ -108,6 +114,7 @@ class CascadeOptions:
     reduced_order: int = 2
     integrate: str = "estimate"
     thetadot_plant: str = "bj"
+    wheel_order: int | None = 6
     q_thetadot_integral: float = 30.0
     q_thetadot_output: float = 10.0
     r_thetadot: float = 30.0
@@ -138,6 +145,8 @@ class CascadeOptions:
                 raise InputError(f"CascadeOptions.{name} must be a number >= 0, got {v!r}")
         if not (isinstance(self.reduced_order, int) and self.reduced_order >= 1):
             raise InputError(f"CascadeOptions.reduced_order must be a positive integer, got {self.reduced_order!r}")
+        if self.wheel_order is not None and not (isinstance(self.wheel_order, int) and self.wheel_order >= 1):
+            raise InputError(f"CascadeOptions.wheel_order must be a positive integer or None, got {self.wheel_order!r}")
 
     def to_dict(self):
         return asdict(self)
@@ -292,14 +301,29 @@ def _series(A1, B1, C1, D1, A2, B2, C2):
     return A, B, C
 
 
+def wheel_realization(wheel_model, order=None):
+    """``(A, B, C, J)`` of the wheel model (2), ``Dv = 1``, optionally reduced to ``order`` states.
+
+    The reduction is balanced truncation of the two-input system ``[phi_dot, v] -> theta_dot``
+    (truncation, not residualisation, so the model keeps no direct feedthrough).
+    """
+    w = realize(wheel_model)
+    J = w.J * np.sqrt(w.Dv)
+    if order is None or order >= w.order:
+        return w.A, w.B, w.C, J
+    red = balanced_reduction(w.A, np.hstack((w.B, J)), w.C, np.zeros((1, 2)), order, Ts=wheel_model.Ts,
+                             method="truncate")
+    return red.A, red.B[:, :1], red.C, red.B[:, 1:]
+
+
 def _thetadot_plant(models, tilt, o):
     """(A, B, C, J) of the plant r_phidot -> theta_dot for LQR_thetadot / KF_thetadot."""
     if o.thetadot_plant == "bj":
         red = tilt.reduced
-        w = realize(models["wheel"])
-        A, B, C = _series(red.A, red.B, red.C, red.D, w.A, w.B, w.C)
-        J = np.vstack((np.zeros((red.A.shape[0], 1)), w.J))
-        return A, B, C, J * np.sqrt(w.Dv)
+        Aw, Bw, Cw, Jw = wheel_realization(models["wheel"], o.wheel_order)
+        A, B, C = _series(red.A, red.B, red.C, red.D, Aw, Bw, Cw)
+        J = np.vstack((np.zeros((red.A.shape[0], 1)), Jw))
+        return A, B, C, J
     m = models["motor"]
     Am, Bm, Cm, Dm = realize_process(m)
     if abs(Dm[0, 0]) > 0:
@@ -483,21 +507,21 @@ class CascadeController:
         return y
 
 
-def forward_plant(models, thetadot_plant="bj"):
+def forward_plant(models, thetadot_plant="bj", *, wheel_order=None):
     """Nominal forward-backward plant ``u -> [theta, theta_dot, phi_dot]`` from the identified models.
 
     ``phi_dot`` from the tilt model; ``theta_dot`` from the BJ wheel model driven by the tilt
     model's output (``"bj"``) or from the ``u -> theta_dot`` motor model (``"motor"``);
-    ``theta+ = theta + T0 theta_dot``.  Noise-free, one discrete state space ``(A, B, C)``.
+    ``theta+ = theta + T0 theta_dot``.  Noise-free, one discrete state space ``(A, B, C)``;
+    ``wheel_order`` reduces the wheel model as :func:`wheel_realization` does.
     """
     check_choice("thetadot_plant", thetadot_plant, THETADOT_PLANTS)
     t = realize(models["tilt"])
     T0 = models["tilt"].Ts
     nt = t.order
     if thetadot_plant == "bj":
-        w = realize(models["wheel"])
-        Aw, Cw = w.A, w.C
-        Bw_u, Bw_x = np.zeros((w.order, 1)), w.B @ t.C  # driven by phi_dot = C_t x_t
+        Aw, Bw, Cw, _ = wheel_realization(models["wheel"], wheel_order)
+        Bw_u, Bw_x = np.zeros((Aw.shape[0], 1)), Bw @ t.C  # driven by phi_dot = C_t x_t
     else:
         Aw, Bw_u, Cw, _ = realize_process(models["motor"])
         Bw_x = np.zeros((Aw.shape[0], nt))
@@ -550,7 +574,7 @@ def close_forward_loop(cascade, Ap, Bp, Cp):
 
 
 def nominal_closed_loop(cascade, models):
-    """The nominal forward-backward loop (the models the cascade was designed on), ``r_theta -> theta``.
+    """The nominal forward-backward loop (the identified models, unreduced), ``r_theta -> theta``.
 
     Returns
     -------
