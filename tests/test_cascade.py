@@ -165,9 +165,12 @@ def test_options_are_used():
 
 
 def test_derived_preset_follows_its_stated_rules():
-    from sysid.design.presets import PID_BANDWIDTH_RATIO, SIGMA_FACTOR, THETADOT_INTEGRAL_BANDWIDTH, YAW_BANDWIDTH
+    from sysid.design.presets import DerivedRule
 
-    cas = design_cascade({**FORWARD, "psi": PSI, **YAW_MOTORS}, preset="derived", levels=LEVELS)
+    rule = DerivedRule(sigma_factor=2.5, thetadot_integral_bandwidth=2.0, pid_bandwidth_ratio=0.3, yaw_bandwidth=1.5)
+    SIGMA_FACTOR, THETADOT_INTEGRAL_BANDWIDTH = rule.sigma_factor, rule.thetadot_integral_bandwidth
+    PID_BANDWIDTH_RATIO, YAW_BANDWIDTH = rule.pid_bandwidth_ratio, rule.yaw_bandwidth
+    cas = design_cascade({**FORWARD, "psi": PSI, **YAW_MOTORS}, preset="derived", levels=LEVELS, rule=rule)
     o = cas.options
     # Bryson's rule on SIGMA_FACTOR x the signal levels, and the actuator limit for u
     assert o.q_phidot_output == pytest.approx(1 / (SIGMA_FACTOR * LEVELS["phi_dot"]) ** 2)
@@ -180,7 +183,10 @@ def test_derived_preset_follows_its_stated_rules():
     assert o.pid_kp == pytest.approx(PID_BANDWIDTH_RATIO * cas.thetadot_bandwidth(), rel=1e-9)
     # PI_psi: crossover YAW_BANDWIDTH of g Kp / s, g = K_psi2 K_2 - K_psi1 K_1
     g = 0.2009 * MOTOR[0] + 0.2004 * MOTOR[0]
-    assert o.pi_psi_kp == pytest.approx(YAW_BANDWIDTH / g) and o.pi_psi_ki == pytest.approx(o.pi_psi_kp * 0.2)
+    assert o.pi_psi_kp == pytest.approx(YAW_BANDWIDTH / g)
+    assert o.pi_psi_ki == pytest.approx(o.pi_psi_kp * YAW_BANDWIDTH / 10)
+    with pytest.raises(sysid.InputError, match="sigma_factor"):
+        DerivedRule(sigma_factor=0.0)
     assert cas.to_dict()["derivation"]["signal_levels"] == LEVELS
 
 
@@ -192,3 +198,15 @@ def test_paper_preset_reproduces_the_paper_orders():
     assert cas.tilt.A.shape[0] + cas.thetadot_A.shape[0] == 17
     full = design_cascade(FORWARD, options=CascadeOptions(wheel_order=None))
     assert full.thetadot_A.shape[0] == 2 + 10
+
+
+def test_loop_gains_satisfy_their_riccati_equations(cascade):
+    for sv in (cascade.tilt.servo, cascade.thetadot_loop):
+        A, B, Q, R = sv.lqr_problem
+        res = sv.lqr.riccati_residual(A, B, Q, R)
+        assert np.abs(res).max() <= 1e-8 * np.abs(sv.lqr.P).max()
+        assert np.abs(np.linalg.eigvals(A - B @ sv.lqr.K)).max() < 1
+        r11, r12 = sv.kf.residuals(*sv.kf_problem)  # (11), (12)
+        assert max(np.abs(r11).max(), np.abs(r12).max()) <= 1e-8 * np.abs(sv.kf.D).max()
+    y = cascade.yaw
+    assert np.abs(np.linalg.eigvals((np.eye(len(y["A"])) - y["L"] @ y["C"]) @ y["A"])).max() < 1

@@ -170,7 +170,7 @@ class Cascade:
     thetadot_loop: object  # Servo
     yaw: dict | None
     notes: tuple
-    rule: dict | None = None  # how the preset's numbers were derived (derived preset)
+    derivation: dict | None = None  # how the preset's numbers were derived (derived preset)
 
     @property
     def has_yaw(self):
@@ -243,7 +243,7 @@ class Cascade:
                           "u -> theta_dot model of the balance logs"}[o.thetadot_plant]
         d = {
             "T0": self.T0, "preset": self.preset, "options": o.to_dict(), "notes": list(self.notes),
-            "derivation": self.rule,
+            "derivation": self.derivation,
             "K_phidot": self.tilt.K.tolist(), "K_phidot_i": self.tilt.K_i, "K_phidot_r": self.tilt.K_r,
             "phidot_control_law": ("u = K_phidot_i x_i - K_phidot x_hat" if self.tilt.integral
                                    else "u = K_phidot_r r_phidot - K_phidot x_hat"),
@@ -368,7 +368,7 @@ def design_loops(models, o, T0=None):
     return tilt, (A, B, C), sv
 
 
-def design_cascade(models, *, preset="derived", options=None, levels=None, u_limit=None, T0=None):
+def design_cascade(models, *, preset="derived", options=None, levels=None, u_limit=None, rule=None, T0=None):
     """Design the cascade from identified models.
 
     Parameters
@@ -388,6 +388,8 @@ def design_cascade(models, *, preset="derived", options=None, levels=None, u_lim
     u_limit : float, optional
         Saturation of ``u1``, ``u2`` for the presets, in the logs' units (default 50, duty);
         ``options`` carry their own.
+    rule : DerivedRule, optional
+        The constants of the ``"derived"`` rules (:class:`sysid.design.presets.DerivedRule`).
     T0 : float, optional
         Defaults to the tilt model's Ts.
 
@@ -398,13 +400,13 @@ def design_cascade(models, *, preset="derived", options=None, levels=None, u_lim
     from .presets import PRESETS, derived_options
 
     check_choice("preset", preset, PRESETS)
-    rule = None
+    how = None
     if options is not None:
         o, preset = options, "custom"
     elif preset == "paper":
         o = CascadeOptions() if u_limit is None else CascadeOptions(u_limit=u_limit)
     else:
-        o, rule = derived_options(models, levels, u_limit=50.0 if u_limit is None else u_limit)
+        o, how = derived_options(models, levels, u_limit=50.0 if u_limit is None else u_limit, rule=rule)
     tilt, (A, B, C), sv = design_loops(models, o, T0)
     T0 = T0 or models["tilt"].Ts
     notes = []
@@ -413,7 +415,7 @@ def design_cascade(models, *, preset="derived", options=None, levels=None, u_lim
         yaw = _yaw_filter(models["psi"], T0, o)
     else:
         notes.append("no yaw models (no yaw logs): the forward-backward cascade alone; u_t = 0 (u1 = u2)")
-    return Cascade(T0, o, preset, tilt, A, B, C, sv, yaw, tuple(notes), rule)
+    return Cascade(T0, o, preset, tilt, A, B, C, sv, yaw, tuple(notes), how)
 
 
 class CascadeController:

@@ -7,14 +7,14 @@ the paper's robot and signal units.
 ``"derived"`` (default) -- every number from the identified models and the signal levels of the
 balance logs (``sigma_x``: standard deviation of signal ``x`` after detrending), with Bryson's
 rule (a weight is one over the square of the largest acceptable value) and the maxima
-``x_max = SIGMA_FACTOR sigma_x``:
+``x_max = sigma_factor sigma_x`` (the constants are the fields of :class:`DerivedRule`):
 
 - LQR_phidot: no integral state (the tilt model's ``u -> phi_dot`` has a zero at ``z = 1``;
   see the README, "Controller design"), ``Q = C'C / phidot_max^2``, ``R = 1 / u_limit^2``;
   KF_phidot: the identified noise model (process noise ``J J'``, measurement variance the
   innovation variance ``lambda`` of the tilt model), i.e. the model's own predictor.
 - LQR_thetadot on the ``"motor"`` plant: ``Q = diag((w_i / thetadot_max)^2, 1 / thetadot_max^2)``
-  with the integral bandwidth ``w_i = THETADOT_INTEGRAL_BANDWIDTH`` (the integral state's
+  with the integral bandwidth ``w_i = thetadot_integral_bandwidth`` (the integral state's
   largest value is ``thetadot_max / w_i``), ``R = 1 / phidot_max^2`` (``r_phidot`` is a tilt
   rate); KF_thetadot: measurement variance the motor model's noise variance, process noise
   ``sigma_u^2`` at the duty.
@@ -22,11 +22,11 @@ rule (a weight is one over the square of the largest acceptable value) and the m
   paper's integral of the estimate leaves a static wheel-angle error under a constant gyro bias
   (about 0.07 rad for a 5 mrad/s bias on the simulated NXTway), because KF_thetadot's model
   cannot explain the duty the bias causes in the inner loop.
-- PID_theta: ``Kp = PID_BANDWIDTH_RATIO w_b`` with ``w_b`` the -3 dB bandwidth of the designed
+- PID_theta: ``Kp = pid_bandwidth_ratio w_b`` with ``w_b`` the -3 dB bandwidth of the designed
   ``theta_dot`` loop, so the wheel-angle loop crosses over below it; ``Ki = Kd = 0`` because the
   ``theta_dot`` loop's integrator already gives zero static error in ``theta`` (the same
   redundancy as the paper's integral of ``phi_dot``) and it damps ``theta`` itself.
-- PI_psi (with yaw models): crossover ``YAW_BANDWIDTH``: ``Kp = w_psi / g`` with the yaw gain
+- PI_psi (with yaw models): crossover ``w_psi = yaw_bandwidth``: ``Kp = w_psi / g`` with the yaw gain
   ``g = K_psi2 K_2 - K_psi1 K_1`` (rad/s of ``psi_dot`` per duty of ``u_t``, from the motor and
   yaw-rate models), ``Ki = Kp w_psi / 10``; KF_psi: measurement variance the yaw-rate model's
   noise variance, ``D_theta`` the wheel-rate models' noise variance.
@@ -34,20 +34,42 @@ rule (a weight is one over the square of the largest acceptable value) and the m
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["PRESETS", "SIGMA_FACTOR", "THETADOT_INTEGRAL_BANDWIDTH", "PID_BANDWIDTH_RATIO", "YAW_BANDWIDTH",
-           "derived_options"]
+__all__ = ["PRESETS", "DerivedRule", "derived_options"]
 
 PRESETS = ("derived", "paper")
-SIGMA_FACTOR = 3.0
-THETADOT_INTEGRAL_BANDWIDTH = 3.0  # rad/s
-PID_BANDWIDTH_RATIO = 0.25
-YAW_BANDWIDTH = 2.0  # rad/s
+
+
+@dataclass(frozen=True)
+class DerivedRule:
+    """The constants of the ``"derived"`` preset's rules (module docstring).
+
+    Attributes
+    ----------
+    sigma_factor : float
+        Bryson maxima ``x_max = sigma_factor sigma_x``.
+    thetadot_integral_bandwidth : float
+        ``w_i``, rad/s: the theta_dot integral state's weight is ``(w_i / thetadot_max)^2``.
+    pid_bandwidth_ratio : float
+        ``Kp`` of PID_theta as a fraction of the theta_dot loop's -3 dB bandwidth.
+    yaw_bandwidth : float
+        ``w_psi``, rad/s: crossover of the yaw-angle loop.
+    """
+
+    sigma_factor: float = 3.0
+    thetadot_integral_bandwidth: float = 3.0
+    pid_bandwidth_ratio: float = 0.25
+    yaw_bandwidth: float = 2.0
+
+    def __post_init__(self):
+        for name, v in asdict(self).items():
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise InputError(f"DerivedRule.{name} must be a positive number, got {v!r}")
 
 LEVEL_SIGNALS = ("u", "phi_dot", "theta_dot")
 
@@ -68,7 +90,7 @@ def _levels(levels):
     return out
 
 
-def derived_options(models, levels, *, u_limit=50.0):
+def derived_options(models, levels, *, u_limit=50.0, rule=None):
     """The ``"derived"`` preset's :class:`CascadeOptions` for these models, and how each number came.
 
     Parameters
@@ -79,6 +101,8 @@ def derived_options(models, levels, *, u_limit=50.0):
         Standard deviations of ``u`` (duty), ``phi_dot`` and ``theta_dot`` (rad/s) in the balance logs.
     u_limit : float
         Saturation of ``u1`` and ``u2`` in the logs' units (duty; volts for the Mini Segway logs).
+    rule : DerivedRule, optional
+        The rules' constants (default ``DerivedRule()``).
 
     Returns
     -------
@@ -89,6 +113,7 @@ def derived_options(models, levels, *, u_limit=50.0):
     from .cascade import CascadeOptions, design_loops
     from .frequency import bandwidth
 
+    c = rule or DerivedRule()
     lv = _levels(levels)
     if "tilt" not in models or "motor" not in models:
         raise InputError("the 'derived' preset needs the tilt (u -> phi_dot) and motor (u -> theta_dot) models "
@@ -97,29 +122,29 @@ def derived_options(models, levels, *, u_limit=50.0):
         raise InputError(f"u_limit must be a positive number (the duty limit in the logs' units), got {u_limit}")
     base = CascadeOptions(u_limit=float(u_limit))
     u_max = base.u_limit
-    phid_max = SIGMA_FACTOR * lv["phi_dot"]
-    thd_max = SIGMA_FACTOR * lv["theta_dot"]
+    phid_max = c.sigma_factor * lv["phi_dot"]
+    thd_max = c.sigma_factor * lv["theta_dot"]
     o = replace(
         base,
         phidot_integral=False, q_phidot_integral=0.0, q_phidot_output=1 / phid_max**2, r_phidot=1 / u_max**2,
         kf_phidot_rv=float(models["tilt"].noise_variance),
         thetadot_plant="motor", integrate="measurement",
-        q_thetadot_integral=(THETADOT_INTEGRAL_BANDWIDTH / thd_max) ** 2, q_thetadot_output=1 / thd_max**2,
+        q_thetadot_integral=(c.thetadot_integral_bandwidth / thd_max) ** 2, q_thetadot_output=1 / thd_max**2,
         r_thetadot=1 / phid_max**2, kf_thetadot_rv=float(models["motor"].noise_variance),
         kf_thetadot_qw=lv["u"] ** 2,
         pid_ki=0.0, pid_kd=0.0,
     )
     _, _, sv = design_loops(models, replace(o, pid_kp=1.0))
     w_b = bandwidth(sv.A_cl, sv.G_cl, sv.C_y, models["tilt"].Ts)
-    o = replace(o, pid_kp=PID_BANDWIDTH_RATIO * w_b)
-    rule = {
-        "preset": "derived",
+    o = replace(o, pid_kp=c.pid_bandwidth_ratio * w_b)
+    how = {
+        "preset": "derived", "rule": asdict(c),
         "signal_levels": lv,
         "maxima": {"u": u_max, "phi_dot": phid_max, "theta_dot": thd_max,
-                   "rule": f"Bryson: weight = 1/max^2, max = {SIGMA_FACTOR:g} x standard deviation in the logs"},
-        "thetadot_integral_bandwidth_rad_s": THETADOT_INTEGRAL_BANDWIDTH,
+                   "rule": f"Bryson: weight = 1/max^2, max = {c.sigma_factor:g} x standard deviation in the logs"},
+        "thetadot_integral_bandwidth_rad_s": c.thetadot_integral_bandwidth,
         "thetadot_bandwidth_rad_s": w_b,
-        "pid_rule": f"Kp = {PID_BANDWIDTH_RATIO:g} x theta_dot loop bandwidth; Ki = Kd = 0",
+        "pid_rule": f"Kp = {c.pid_bandwidth_ratio:g} x theta_dot loop bandwidth; Ki = Kd = 0",
     }
     yaw = ("psi", "theta1_u1", "theta2_u2")
     if all(k in models for k in yaw):
@@ -128,12 +153,12 @@ def derived_options(models, levels, *, u_limit=50.0):
         if not g > 0:
             raise InputError(f"the yaw models give a yaw gain g = K_psi2 K_2 - K_psi1 K_1 = {g:.4g} <= 0 "
                              "(psi_dot per duty of u_t); check the sign convention of the yaw logs")
-        kp = YAW_BANDWIDTH / g
-        o = replace(o, pi_psi_kp=kp, pi_psi_ki=kp * YAW_BANDWIDTH / 10,
+        kp = c.yaw_bandwidth / g
+        o = replace(o, pi_psi_kp=kp, pi_psi_ki=kp * c.yaw_bandwidth / 10,
                     kf_psi_rv=float(psi.noise_variance) if psi.noise_variance > 0 else base.kf_psi_rv,
                     D_theta=float(np.mean([m1.noise_variance, m2.noise_variance])) or base.D_theta)
-        rule.update(yaw_gain=g, yaw_bandwidth_rad_s=YAW_BANDWIDTH,
+        how.update(yaw_gain=g, yaw_bandwidth_rad_s=c.yaw_bandwidth,
                     pi_psi_rule="Kp = yaw bandwidth / yaw gain, Ki = Kp x bandwidth / 10")
     else:
-        rule["pi_psi_rule"] = "yaw models incomplete: the paper's PI_psi numbers"
-    return o, rule
+        how["pi_psi_rule"] = "yaw models incomplete: the paper's PI_psi numbers"
+    return o, how

@@ -80,6 +80,10 @@ class Servo:
     C_w: np.ndarray
     D_w: np.ndarray
     integrate: str | None = None  # "estimate" or "measurement" (None without integral action)
+    lqr: object = None  # the LQRGain (P, and the Riccati residual check) of the (augmented) plant
+    kf: object = None  # the KalmanFilter (D, De, residual checks)
+    lqr_problem: tuple = ()  # (A, B, Q, R) the LQR solved
+    kf_problem: tuple = ()  # (A, C, Qw, Rv) the filter solved
 
     @property
     def poles(self):
@@ -136,15 +140,19 @@ def lqg_servo(A, B, C, J, T0, *, integral, q_output, r, kf_rv, q_integral=0.0, D
         Q[0, 0] = q_integral
         Q[1:, 1:] = q_output * C.T @ C
         g = dlqr(Abar, Bbar, Q, R)
+        problem = (Abar, Bbar, Q, R)
         K_i, K, K_r = -g.K[0, 0], g.K[:, 1:], 0.0
     else:
         g = dlqr(A, B, q_output * C.T @ C, R)
+        problem = (A, B, q_output * C.T @ C, R)
         K, K_i = g.K, 0.0
         peak = peak_gain(A - B @ K, B, C, T0)  # state feedback and filter separate: r -> y is this
         if not peak > 0:
             raise InputError("the loop has no gain from the reference to the output (C (zI - A + BK)^-1 B = 0)")
         K_r = 1.0 / peak
-    L = kalman_current(A, C, J @ J.T * Dv, kf_rv).L
+    kf_problem = (A, C, J @ J.T * Dv, np.atleast_2d(kf_rv))
+    kf = kalman_current(*kf_problem)
+    L = kf.L
     LCA = L @ C @ A
     core = np.block([[A, -B @ K], [LCA, A - B @ K - LCA]])
     if integral:
@@ -165,4 +173,4 @@ def lqg_servo(A, B, C, J, T0, *, integral, q_output, r, kf_rv, q_integral=0.0, D
         C_w = np.hstack((np.zeros((1, n)), -K))
         D_w = np.array([[K_r]])
     return Servo(K, float(K_i), float(K_r), L, bool(integral), A_cl, G_cl, C_y, C_w, D_w,
-                 integrate if integral else None)
+                 integrate if integral else None, g, kf, problem, kf_problem)
