@@ -79,7 +79,7 @@ def _cmd_identify(args, out):
     print(ident.table(), file=out)
     for model, why in ident.skipped:
         print(f"skipped {model}: {why}", file=out)
-    files["models.json"] = ident.to_dict()
+    files["models.json"] = files["models.mat"] = ident.to_dict()
     if ident.fitted and not args.no_uncertainty:
         from .identify import UncertaintyOptions, model_weights, weights_document
         from .report import plot_uncertainty
@@ -144,7 +144,7 @@ def _design_into(models, levels, args, files, out):
               "see the README ('Controller design') for why", file=out)
     doc = cas.to_dict()
     doc["nominal_forward_loop_max_pole_modulus"] = rho
-    files["controller.json"] = doc
+    files["controller.json"] = files["controller.mat"] = doc
 
 
 def _cmd_design(args, out):

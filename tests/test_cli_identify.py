@@ -114,6 +114,15 @@ def test_identify_designs_the_derived_cascade_and_design_runs_alone(logs, tmp_pa
     assert main(["design", str(out / "models.json"), "--u-limit", "40", "--out", str(tmp_path / "d")]) == 0
     again = json.loads((tmp_path / "d" / "controller.json").read_text())
     np.testing.assert_allclose(again["state_space"]["A"], doc["state_space"]["A"], rtol=1e-12, atol=0)
+    # the MATLAB copies hold the same numbers: ss(c.state_space.A, ..., c.state_space.dt), idpoly(m.models.tilt.A, ...)
+    from scipy.io import loadmat
+
+    c = loadmat(out / "controller.mat", squeeze_me=True, struct_as_record=False)
+    np.testing.assert_array_equal(c["state_space"].D, np.array(doc["state_space"]["D"]))
+    assert list(c["state_space"].inputs) == doc["state_space"]["inputs"] and c["preset"] == "derived"
+    m = loadmat(out / "models.mat", squeeze_me=True, struct_as_record=False)
+    tilt = json.loads((out / "models.json").read_text())["models"]["tilt"]
+    np.testing.assert_array_equal(m["models"].tilt.B, np.array(tilt["B"]))
 
 
 def test_no_design_flag_and_design_without_balance_models(logs, tmp_path, capsys):

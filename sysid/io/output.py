@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_results", "to_jsonable"]
+__all__ = ["write_results", "to_jsonable", "to_matlab"]
 
 
 def to_jsonable(obj):
@@ -26,6 +26,45 @@ def to_jsonable(obj):
     return obj
 
 
+def to_matlab(obj):
+    """Convert a JSON-able document to what ``scipy.io.savemat`` writes as MATLAB types.
+
+    Dicts become structs, numeric (nested) lists numeric arrays, lists of strings or of mixed
+    items cell arrays, ``None`` an empty array ``[]``, booleans logicals.
+    """
+    obj = to_jsonable(obj)
+    if isinstance(obj, dict):
+        return {_field(k): to_matlab(v) for k, v in obj.items()}
+    if obj is None:
+        return np.zeros((0, 0))
+    if isinstance(obj, list):
+        try:
+            arr = np.array(obj, dtype=float)
+            if arr.dtype == float and not any(isinstance(v, (bool, str, dict)) for v in _flat(obj)):
+                return arr
+        except (TypeError, ValueError):
+            pass
+        cell = np.empty((len(obj),), dtype=object)
+        for i, v in enumerate(obj):
+            cell[i] = to_matlab(v)
+        return cell
+    return obj
+
+
+def _flat(items):
+    for v in items:
+        if isinstance(v, list):
+            yield from _flat(v)
+        else:
+            yield v
+
+
+def _field(name):
+    """A valid MATLAB struct field name (letters, digits, underscores; starting with a letter)."""
+    out = "".join(c if c.isalnum() or c == "_" else "_" for c in str(name))
+    return out if out[:1].isalpha() else f"x{out}"
+
+
 def write_results(out_dir, files):
     """Write every file of ``files`` into ``out_dir``, or none of them.
 
@@ -34,8 +73,9 @@ def write_results(out_dir, files):
     out_dir : str or Path
         Created if needed (only once everything is serialised).
     files : dict of str -> dict, str or matplotlib Figure
-        File name (may contain a sub-folder) -> JSON-able object (written as JSON), text, or a
-        figure (written as PNG).
+        File name (may contain a sub-folder) -> JSON-able object (written as JSON, or as a
+        MATLAB file when the name ends in ``.mat``, see :func:`to_matlab`), text, or a figure
+        (written as PNG).
 
     Returns
     -------
@@ -47,6 +87,12 @@ def write_results(out_dir, files):
     for name, content in files.items():
         if isinstance(content, str):
             payload[name] = content.encode("utf-8")
+        elif name.endswith(".mat"):
+            from scipy.io import savemat
+
+            buf = io.BytesIO()
+            savemat(buf, to_matlab(content), long_field_names=True, do_compression=True, oned_as="column")
+            payload[name] = buf.getvalue()
         elif hasattr(content, "savefig"):
             buf = io.BytesIO()
             content.savefig(buf, format="png", dpi=110)

@@ -1,0 +1,33 @@
+"""Result files: JSON and MATLAB copies, all or nothing."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.io import loadmat
+
+from sysid.io.output import to_matlab, write_results
+
+
+def test_mat_file_round_trips_a_json_document(tmp_path):
+    doc = {"Ts": 0.005, "A": [[1.0, 2.0], [3.0, 4.0]], "names": ["u", "y"], "none": None, "flag": True,
+           "rows": [{"model": "yaw", "reason": "no yaw logs"}], "bad key-1": 1.0, "1st": 2}
+    write_results(tmp_path, {"doc.json": doc, "doc.mat": doc})
+    m = loadmat(tmp_path / "doc.mat", squeeze_me=True, struct_as_record=False)
+    np.testing.assert_array_equal(m["A"], np.array(doc["A"]))
+    assert list(m["names"]) == ["u", "y"] and m["Ts"] == 0.005 and m["none"].size == 0
+    assert m["rows"].model == "yaw"  # a cell of one struct, squeezed
+    assert m["bad_key_1"] == 1.0 and m["x1st"] == 2  # field names made valid MATLAB identifiers
+    assert json.loads((tmp_path / "doc.json").read_text())["A"] == doc["A"]
+
+
+def test_to_matlab_keeps_numbers_numeric_and_strings_in_cells():
+    out = to_matlab({"v": [1, 2, 3], "mixed": [1, "a"], "nested": {"x": [[1], [2]]}})
+    assert out["v"].dtype == float and out["nested"]["x"].shape == (2, 1)
+    assert out["mixed"].dtype == object
+
+
+def test_nothing_is_written_when_one_file_cannot_be_serialised(tmp_path):
+    with pytest.raises(ValueError):
+        write_results(tmp_path / "o", {"a.json": {"x": 1.0}, "b.json": {"x": float("nan")}})
+    assert not (tmp_path / "o").exists()
