@@ -1,7 +1,9 @@
 """The designed cascade on the simulator's robots: what `identify` produces, closed on the true plant.
 
 For each robot and seed: simulate a 60 s balance log and a 30 s yaw log (with link faults), run
-the identification and the design (``derived`` and ``paper`` presets), and close the controller on
+the identification and the design -- the ``derived`` preset on identify's default models (tilt
+zero at z = 1 held), the ``paper`` preset on the freely fitted tilt ARMAX (it cannot be designed
+on the other) -- and close the controller on
 
 - the linearised robot (:func:`sysid.sim.linear.planar_measurement_model`): largest loop pole
   modulus, 2 % settling time and largest duty of a 0.5 rad wheel-angle step;
@@ -78,9 +80,10 @@ def main(argv=None):
                         Path(d) / "yaw.csv"),
                 ]
                 ds = sysid.read_logs(paths)
-            ident = identify(ds, options=IdentifyOptions())
-            models = {f.key: f.result.model for f in ident.fitted}
-            for preset in ("derived", "paper"):
+            for preset, zero in (("derived", True), ("paper", False)):
+                # the paper's preset needs its freely fitted tilt ARMAX (README, "Controller design")
+                ident = identify(ds, options=IdentifyOptions(tilt_zero_at_one=zero))
+                models = {f.key: f.result.model for f in ident.fitted}
                 t0 = time.perf_counter()
                 with contextlib.redirect_stdout(io.StringIO()):
                     cas = design_cascade(models, preset=preset, levels=ident.levels)

@@ -73,6 +73,7 @@ def _cmd_identify(args, out):
     print(dataset.report.table(), file=out)
     files = {"ingest.json": dataset.report.to_dict()}
     options = IdentifyOptions(armax=tuple(args.armax), bj=tuple(args.bj), yaw_delay=args.yaw_delay,
+                              tilt_zero_at_one=not args.no_tilt_zero,
                               motor_delay=args.motor_delay, detrend=args.detrend, pem=_pem_options(args))
     ident = identify(dataset, options=options)
     print("", file=out)
@@ -188,6 +189,8 @@ def _add_fit_args(p):
                    help="orders of the tilt ARMAX u -> phi_dot (default 7 7 7 3)")
     p.add_argument("--bj", type=int, nargs=5, default=(3, 3, 3, 7, 1), metavar=("NB", "NC", "ND", "NF", "NK"),
                    help="orders of the wheel BJ phi_dot -> theta_dot (default 3 3 3 7 1)")
+    p.add_argument("--no-tilt-zero", action="store_true",
+                   help="fit the tilt ARMAX without its known zero at z = 1 (default: the zero is held fixed)")
     p.add_argument("--yaw-delay", type=_delay, default=0.0, metavar="SECONDS|estimate",
                    help="input delay of the first-order yaw models (default 0; 'estimate' searches a grid)")
     p.add_argument("--motor-delay", type=_delay, default="estimate", metavar="SECONDS|estimate",

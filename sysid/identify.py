@@ -46,6 +46,10 @@ class IdentifyOptions:
     bj : (nb, nc, nd, nf, nk)
     yaw_delay : float or "estimate"
         Input delay of the first-order yaw models, seconds.
+    tilt_zero_at_one : bool
+        Fit the tilt ARMAX with its known zero at z = 1 held fixed (``B = (1 - q^-1) B'``, still
+        ARMAX(na, nb, nc, nk) with one constraint): a balancing robot's tilt rate returns to zero
+        under a constant duty.  Default True; False fits every coefficient freely.
     motor_delay : float or "estimate"
         Input delay of the ``u -> theta_dot`` motor model, seconds (default: estimated on whole
         samples up to 50 ms).
@@ -58,6 +62,7 @@ class IdentifyOptions:
     armax: tuple = (7, 7, 7, 3)
     bj: tuple = (3, 3, 3, 7, 1)
     yaw_delay: object = 0.0
+    tilt_zero_at_one: bool = True
     motor_delay: object = "estimate"
     detrend: str = "constant"
     pem: PEMOptions = field(default_factory=PEMOptions)
@@ -71,7 +76,7 @@ class IdentifyOptions:
 
     def to_dict(self):
         return {"armax": list(self.armax), "bj": list(self.bj), "yaw_delay": self.yaw_delay,
-                "motor_delay": self.motor_delay, "detrend": self.detrend,
+                "tilt_zero_at_one": self.tilt_zero_at_one, "motor_delay": self.motor_delay, "detrend": self.detrend,
                 "max_iter": self.pem.max_iter, "tol": self.pem.tol, "initial": self.pem.initial,
                 "focus": self.pem.focus}
 
@@ -202,7 +207,9 @@ def identify(dataset, *, options=None):
 
     if "balance" in kinds:
         na, nb, nc, nk = o.armax
-        run("tilt", "tilt", "balance", lambda d: armax(d, na=na, nb=nb, nc=nc, nk=nk, options=o.pem),
+        factor = (1.0, -1.0) if o.tilt_zero_at_one else None
+        run("tilt", "tilt", "balance",
+            lambda d: armax(d, na=na, nb=nb, nc=nc, nk=nk, b_factor=factor, options=o.pem),
             dataset.select(inputs="u", outputs="phi_dot", experiment="balance"))
         bnb, bnc, bnd, bnf, bnk = o.bj
         run("wheel", "wheel", "balance", lambda d: bj(d, nb=bnb, nc=bnc, nd=bnd, nf=bnf, nk=bnk, options=o.pem),

@@ -83,6 +83,8 @@ def test_log_without_excitation_exits_2(tmp_path, capsys):
 def test_bad_orders_exit_2(logs, tmp_path, capsys):
     d, bal, yaw = logs
     assert identify_main([str(bal), "--armax", "7", "-1", "7", "3", "--out", str(tmp_path / "o")]) == 2
+    assert "nb must be >= 2" in capsys.readouterr().err  # the tilt model's known zero takes one coefficient
+    assert identify_main([str(bal), "--armax", "7", "0", "7", "3", "--no-tilt-zero", "--out", str(tmp_path / "o")]) == 2
     assert "nb must be >= 1" in capsys.readouterr().err
 
 
@@ -106,8 +108,15 @@ def test_identify_designs_the_derived_cascade_and_design_runs_alone(logs, tmp_pa
     assert doc["preset"] == "derived" and doc["options"]["u_limit"] == 40.0
     assert doc["nominal_forward_loop_max_pole_modulus"] < 1
     assert json.loads((out / "models.json").read_text())["signal_levels"]["phi_dot"] > 0
-    # `sysid design` alone, from models.json, with the paper's preset
-    assert main(["design", str(out / "models.json"), "--preset", "paper", "--out", str(tmp_path / "p")]) == 0
+    # `sysid design` alone, from models.json, with the paper's preset: its integral state on phi_dot
+    # cannot be designed on a tilt model with the zero at z = 1 held fixed (identify's default) ...
+    capsys.readouterr()
+    assert main(["design", str(out / "models.json"), "--preset", "paper", "--out", str(tmp_path / "p")]) == 1
+    assert "zero at z = 1" in capsys.readouterr().out and not (tmp_path / "p").exists()
+    # ... but on a freely fitted one
+    assert identify_main([str(bal), "--out", str(tmp_path / "f"), "--no-uncertainty", "--no-design",
+                          "--no-tilt-zero"]) == 0
+    assert main(["design", str(tmp_path / "f" / "models.json"), "--preset", "paper", "--out", str(tmp_path / "p")]) == 0
     paper = json.loads((tmp_path / "p" / "controller.json").read_text())
     assert paper["preset"] == "paper" and paper["options"]["q_phidot_integral"] == 4000.0
     # and with the default preset: the same controller as identify wrote

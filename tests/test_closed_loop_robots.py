@@ -87,10 +87,17 @@ def test_balances_and_tracks_on_the_nonlinear_robot(designed):
     assert np.abs(np.r_[res.signals["u1"], res.signals["u2"]]).max() <= cas.options.u_limit
 
 
-def test_the_paper_preset_does_not_balance_these_robots(designed):
-    # README, "Controller design": the paper's weights and structure on the same models
+def test_the_paper_preset_does_not_balance_these_robots(designed, tmp_path):
+    # README, "Controller design": the paper's integral state on phi_dot cannot be designed on the
+    # tilt model with its zero at z = 1 ...
     robot, _, models = designed
-    paper = design_cascade(models, preset="paper")
+    with pytest.raises(sysid.InputError, match="zero at z = 1"):
+        design_cascade(models, preset="paper")
+    # ... and on the paper's freely fitted ARMAX it is designed, but the robot falls
+    log = simulate(ExperimentConfig(experiment="balance", seconds=60, robot=robot, link=SAMPLE_FAULTS),
+                   seed=21).write(tmp_path / "balance.csv")
+    free = sysid.identify(sysid.read_logs([log]), options=sysid.IdentifyOptions(tilt_zero_at_one=False))
+    paper = design_cascade({f.key: f.result.model for f in free.fitted}, preset="paper")
     A, *_ = close_forward_loop(paper, *planar_measurement_model(robot))
     assert np.abs(np.linalg.eigvals(A)).max() > 1
     with pytest.raises(RobotFell):

@@ -210,3 +210,25 @@ def test_condition_of_a_badly_scaled_information_matrix_is_handled():
     cov, _, dirs = engine.covariance(J, 2.0)
     np.testing.assert_allclose(cov, 2.0 * np.linalg.inv(J.T @ J), rtol=1e-9)
     assert dirs == []
+
+
+def test_known_zero_at_one_is_held_and_the_rest_is_consistent():
+    # a tilt-rate plant: B(1) = 0 (a constant input cannot hold a constant rate)
+    P = lambda r: np.real(np.poly(r))  # noqa: E731
+    B1 = np.r_[0, 0, 0, 0.1 * P([-0.5, -0.3 + 0.6j, -0.3 - 0.6j, 1.5, -0.8, 1.0])]
+    d, _ = closed_loop_poly(A=ARMAX_A, B=B1, C=ARMAX_C, controller=lqg_controller(ARMAX_A, B1), N=N,
+                            noise_std=0.1, seed=5)
+    r = sysid.armax(d, na=7, nb=7, nc=7, nk=3, b_factor=(1.0, -1.0))
+    free = sysid.armax(d, na=7, nb=7, nc=7, nk=3)
+    assert r.model.orders == free.model.orders  # the same ARMAX(7,7,7,3), one constraint on B
+    assert abs(r.B.sum()) < 1e-12 * np.abs(r.B).max()  # B(1) = 0 exactly
+    assert rms_z(r, np.r_[ARMAX_A[1:], B1[3:], ARMAX_C[1:]]) < 2  # against the truth, in its own std
+    ones = np.zeros(len(r.parameters))
+    ones[7:14] = 1.0  # B(1) as a function of the parameters
+    scale = np.abs(r.cov).max()
+    assert ones @ r.cov @ ones < 1e-15 * scale < 1e-3 * (ones @ free.cov @ ones)  # none along the constraint
+    p = 7 + 6 + 7
+    assert r.aic - r.n_samples * (np.log(r.loss) + np.log(2 * np.pi) + 1) == pytest.approx(2 * p)
+    assert "fixed factor" in r.summary()
+    with pytest.raises(sysid.OptionError, match="nb must be >= 2"):
+        sysid.armax(d, na=7, nb=1, nc=7, nk=3, b_factor=(1.0, -1.0))

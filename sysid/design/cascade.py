@@ -75,6 +75,10 @@ class CascadeOptions:
         KF_phidot measurement-noise variance, (rad/s)^2.
     reduced_order : int
         States of the reduced tilt loop (14).
+    tilt_order : int or None
+        Reduce the tilt model's realisation (1) to this many states (balanced truncation,
+        unstable modes kept) before LQR_phidot and KF_phidot are designed; None: full order (9
+        for ARMAX(7,7,7,3), the paper).
     integrate : {"estimate", "measurement"}
         What the integral states of both LQRs integrate: ``r - C x_hat`` (the paper's (9), (16))
         or ``r - y`` with the measured ``phi_dot``/``theta_dot`` (see :mod:`sysid.design.servo`).
@@ -112,6 +116,7 @@ class CascadeOptions:
     r_phidot: float = 3.0
     kf_phidot_rv: float = 1e-5
     reduced_order: int = 2
+    tilt_order: int | None = None
     integrate: str = "estimate"
     thetadot_plant: str = "bj"
     wheel_order: int | None = 6
@@ -145,8 +150,10 @@ class CascadeOptions:
                 raise InputError(f"CascadeOptions.{name} must be a number >= 0, got {v!r}")
         if not (isinstance(self.reduced_order, int) and self.reduced_order >= 1):
             raise InputError(f"CascadeOptions.reduced_order must be a positive integer, got {self.reduced_order!r}")
-        if self.wheel_order is not None and not (isinstance(self.wheel_order, int) and self.wheel_order >= 1):
-            raise InputError(f"CascadeOptions.wheel_order must be a positive integer or None, got {self.wheel_order!r}")
+        for name in ("wheel_order", "tilt_order"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, int) and v >= 1):
+                raise InputError(f"CascadeOptions.{name} must be a positive integer or None, got {v!r}")
 
     def to_dict(self):
         return asdict(self)
@@ -359,7 +366,7 @@ def design_loops(models, o, T0=None):
     T0 = T0 or tilt_m.Ts
     tilt = design_tilt_loop(tilt_m, integral=o.phidot_integral, q_integral=o.q_phidot_integral,
                             q_output=o.q_phidot_output, r=o.r_phidot, kf_rv=o.kf_phidot_rv,
-                            reduced_order=o.reduced_order, integrate=o.integrate)
+                            reduced_order=o.reduced_order, integrate=o.integrate, model_order=o.tilt_order)
     A, B, C, J = _thetadot_plant(models, tilt, o)
     sv = lqg_servo(A, B, C, J, T0, integral=True, q_integral=o.q_thetadot_integral, q_output=o.q_thetadot_output,
                    r=o.r_thetadot, kf_rv=o.kf_thetadot_rv, integrate=o.integrate)

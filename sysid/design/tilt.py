@@ -96,7 +96,7 @@ class TiltLoop:
 
 
 def design_tilt_loop(tilt_model, *, integral=True, q_integral=4000.0, q_output=2.0, r=3.0, kf_rv=1e-5,
-                     reduced_order=2, error_band=None, integrate="estimate"):
+                     reduced_order=2, error_band=None, integrate="estimate", model_order=None):
     """Design LQR_phidot + KF_phidot on an identified tilt model and reduce the loop to (14).
 
     Parameters
@@ -114,6 +114,9 @@ def design_tilt_loop(tilt_model, *, integral=True, q_integral=4000.0, q_output=2
         States of (14) (the paper: 2).
     integrate : {"estimate", "measurement"}
         What the integral state integrates (the paper: the estimate, eq. (9)).
+    model_order : int, optional
+        Reduce the realisation (1) (input and noise input together, unstable modes kept) to this
+        many states by balanced truncation before the design; None designs on the full order.
     error_band : float, optional
         Band (rad/s) over which the reduction error is reported; default a tenth of Nyquist.
 
@@ -121,11 +124,19 @@ def design_tilt_loop(tilt_model, *, integral=True, q_integral=4000.0, q_output=2
     -------
     TiltLoop
     """
+    if integral and abs(np.sum(tilt_model.B)) <= 1e-9 * np.sum(np.abs(tilt_model.B)):
+        raise InputError("the tilt model has a zero at z = 1 (B(1) = 0, as identify holds it by default), so the "
+                         "paper's integral state on phi_dot is the tilt angle again and cannot be controlled "
+                         "(README, 'Controller design'); design without it (the derived preset) or fit the tilt "
+                         "model freely (identify --no-tilt-zero)")
     rz = realize(tilt_model)
-    A, B, C, J = rz.A, rz.B, rz.C, rz.J
+    A, B, C, J = rz.A, rz.B, rz.C, rz.J * np.sqrt(rz.Dv)
     T0 = tilt_model.Ts
+    if model_order is not None and model_order < A.shape[0]:
+        red = balanced_reduction(A, np.hstack((B, J)), C, np.zeros((1, 2)), model_order, Ts=T0, method="truncate")
+        A, B, C, J = red.A, red.B[:, :1], red.C, red.B[:, 1:]
     sv = lqg_servo(A, B, C, J, T0, integral=integral, q_integral=q_integral, q_output=q_output, r=r, kf_rv=kf_rv,
-                   Dv=rz.Dv, integrate=integrate)
+                   Dv=1.0, integrate=integrate)
     if not sv.stable:
         raise InputError("LQR_phidot + KF_phidot do not stabilise the tilt model: check the model and weights")
     red = balanced_reduction(sv.A_cl, sv.G_cl, sv.C_y, np.zeros((1, 1)), reduced_order, Ts=T0, method="matchdc")

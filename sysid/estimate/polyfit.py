@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy import signal
 
 from ..data import IOData
-from ..errors import DataError, InputError
+from ..errors import DataError, InputError, OptionError
 from ..models.polynomial import PolynomialModel, check_siso
 from ..validate import fit_percent
 from . import engine
@@ -85,6 +86,10 @@ class PEMResult:
     unidentifiable : tuple of dict
         Directions not identifiable from the data (name -> weight).
     options : PEMOptions
+    b_factor : tuple of float
+        The known factor of B held fixed (``(1.0,)``: none); ``spec`` and the model's
+        parameters and covariance then refer to the whole B, whose coefficients have one
+        constraint per root of the factor (the covariance is singular along it).
     """
 
     model: PolynomialModel
@@ -101,6 +106,7 @@ class PEMResult:
     singular_values: np.ndarray
     unidentifiable: tuple
     options: PEMOptions
+    b_factor: tuple = (1.0,)  # a known factor of B the fit kept fixed (see PolySpec)
 
     A = property(lambda self: self.model.A)
     B = property(lambda self: self.model.B)
@@ -139,6 +145,9 @@ class PEMResult:
             f"poles |z|max {np.abs(m.poles()).max() if len(m.poles()) else 0:.4f}"
             + (" (unstable G)" if not m.is_stable() else ""),
         ]
+        if len(self.b_factor) > 1:
+            lines.append(f"B holds the fixed factor {list(self.b_factor)} (powers of q^-1); "
+                         f"{len(self.b_factor) - 1} constraint(s) on its coefficients")
         for d in self.unidentifiable:
             lines.append("not identifiable from these data: direction " +
                          ", ".join(f"{k} {v:+.2f}" for k, v in d.items() if abs(v) > 0.1))
@@ -154,6 +163,8 @@ class PEMResult:
             condition_number=self.condition_number,
             initial=self.options.initial, focus=self.options.focus,
         )
+        if len(self.b_factor) > 1:
+            d["fixed_factor_B"] = list(self.b_factor)
         return d
 
 
@@ -218,49 +229,71 @@ def pem(data, spec, *, options=None, theta0=None):
     options = options or PEMOptions()
     what = f"{spec.structure.upper()} fit"
     check_siso(data, what)
+    factor = np.asarray(spec.b_factor, float)
+    search_spec = replace(spec, b_factor=(1.0,)) if len(factor) > 1 else spec
     pe_order = spec.nb + max(spec.na, spec.nf)
-    usable = check_data(data, spec.n_params, spec.max_lag, pe_order=pe_order, what=what)
+    usable = check_data(data, spec.n_params, spec.max_lag + len(factor) - 1, pe_order=pe_order, what=what)
     segments = _segments(data, usable)
+    # a known factor of B: fit B' on the input filtered by it (its first samples need u before the segment)
+    m = len(factor) - 1
+    fitted = [(y[m:], signal.lfilter(factor, [1.0], u)[m:]) for y, u in segments] if m else segments
     if theta0 is None:
-        with single_blas_thread(sum(len(y) for y, _ in segments)):
-            theta0 = initial_theta(spec, segments, data.Ts)
+        with single_blas_thread(sum(len(y) for y, _ in fitted)):
+            theta0 = initial_theta(search_spec, fitted, data.Ts)
     else:
         theta0 = np.asarray(theta0, float)
         if theta0.shape != (spec.n_params,):
             raise InputError(f"theta0 must have shape ({spec.n_params},), got {theta0.shape}")
-    with single_blas_thread(sum(len(y) for y, _ in segments)):
+    with single_blas_thread(sum(len(y) for y, _ in fitted)):
         if options.focus == "simulation":
-            search = _search_simulation_focus(spec, segments, theta0, options)
+            search = _search_simulation_focus(search_spec, fitted, theta0, options)
         else:
-            search = engine.poly_search(spec, theta0, segments, max_iter=options.max_iter, tol=options.tol,
-                                                initial=options.initial, display=options.display)
+            search = engine.poly_search(search_spec, theta0, fitted, max_iter=options.max_iter, tol=options.tol,
+                                        initial=options.initial, display=options.display)
         theta = search.theta
-        ev = engine.evaluate(spec, theta, segments, initial=options.initial)
+        ev = engine.evaluate(search_spec, theta, fitted, initial=options.initial)
         N = len(ev.eps)
         p = spec.n_params
         dof = max(N - p - ev.n_ic, 1)
         lam = ev.V / dof
         cov, s, dirs = engine.covariance(ev.J, lam)
-    A, B, C, D, F = spec.unpack(theta)
-    names = spec.names()
+    A, B, C, D, F = search_spec.unpack(theta)
+    if m:
+        # report the whole B = B' x factor; its coefficients are a linear map T of the free ones
+        out_spec = replace(spec, nb=spec.nb + m, b_factor=(1.0,))
+        B = np.convolve(B, factor)
+
+        def whole(th):
+            a_, b_, c_, d_, f_ = search_spec.unpack(th)
+            return out_spec.pack(a_, np.convolve(b_, factor), c_, d_, f_)
+
+        base = whole(np.zeros(p))
+        T = np.column_stack([whole(np.eye(p)[j]) - base for j in range(p)])
+        cov = T @ cov @ T.T
+        dirs = [T @ d / np.linalg.norm(T @ d) for d in dirs]
+    else:
+        out_spec = spec
+    names = out_spec.names()
     model = PolynomialModel(A=A, B=B, C=C, D=D, F=F, Ts=data.Ts, noise_variance=lam, structure=spec.structure,
                             parameter_names=names, cov=cov, input_name=data.input_names[0],
                             output_name=data.output_names[0])
     V = ev.V / N
     log2pi = np.log(2 * np.pi) + 1
-    y_all = np.concatenate([y for y, _ in segments])
+    y_all = np.concatenate([y for y, _ in fitted])
     fit_pred = fit_percent(y_all, y_all - ev.eps)
     fit_sim = None
     if model.is_stable():
+        y_orig = np.concatenate([y for y, _ in segments])
         ysim = np.concatenate([model.simulate(u) for _, u in segments])
-        fit_sim = fit_percent(y_all, ysim)
+        fit_sim = fit_percent(y_orig, ysim)
     unident = tuple({n: float(w) for n, w in zip(names, d)} for d in dirs)
     return PEMResult(
-        model=model, spec=spec, loss=V, n_samples=N,
+        model=model, spec=out_spec, loss=V, n_samples=N,
         fpe=V * (1 + p / N) / (1 - p / N), aic=N * np.log(V) + 2 * p + N * log2pi,
         bic=N * np.log(V) + p * np.log(N) + N * log2pi,
         fit_prediction=fit_pred, fit_simulation=fit_sim, iterations=search.iterations,
         termination=search.termination, singular_values=s, unidentifiable=unident, options=options,
+        b_factor=tuple(factor),
     )
 
 
@@ -271,6 +304,9 @@ def _opts(options, max_iter, tol, initial, focus, display):
 
 
 _SEARCH_DOC = """
+    Orders as MATLAB's: ``nb`` coefficients of B after ``nk`` leading zeros.  ``b_factor``
+    (optional): a known factor of B held fixed, e.g. ``(1, -1)`` for a zero at z = 1 (the
+    tilt rate of a balancing robot); ``nb`` still counts the whole B.
     Keyword options (or ``options=PEMOptions(...)``, which then wins): ``max_iter``,
     ``tol``, ``initial`` ("zero" | "estimate"), ``focus`` ("prediction" | "simulation"),
     ``display`` (callable); see :class:`~sysid.estimate.spec.PEMOptions`.
@@ -278,27 +314,39 @@ _SEARCH_DOC = """
 """
 
 
-def arx(data, *, na, nb, nk=1, options=None, max_iter=50, tol=None, initial="estimate", focus="prediction",
-        display=None):
-    return pem(data, PolySpec("arx", na=na, nb=nb, nk=nk),
+def _spec(structure, *, nb, b_factor, **orders):
+    """PolySpec from the orders of the whole B (``nb`` coefficients, a known ``b_factor`` included)."""
+    if b_factor is None:
+        return PolySpec(structure, nb=nb, **orders)
+    m = len(tuple(b_factor)) - 1
+    if isinstance(nb, (int, np.integer)) and nb - m < 1:
+        raise OptionError(f"nb = {nb} leaves no free coefficient next to the known factor {tuple(b_factor)} "
+                          f"of degree {m}; nb must be >= {m + 1}")
+    return PolySpec(structure, nb=nb - m if isinstance(nb, (int, np.integer)) else nb, b_factor=tuple(b_factor),
+                    **orders)
+
+
+def arx(data, *, na, nb, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
+        focus="prediction", display=None):
+    return pem(data, _spec("arx", na=na, nb=nb, nk=nk, b_factor=b_factor),
                options=_opts(options, max_iter, tol, initial, focus, display))
 
 
-def armax(data, *, na, nb, nc, nk=1, options=None, max_iter=50, tol=None, initial="estimate", focus="prediction",
-          display=None):
-    return pem(data, PolySpec("armax", na=na, nb=nb, nc=nc, nk=nk),
+def armax(data, *, na, nb, nc, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
+          focus="prediction", display=None):
+    return pem(data, _spec("armax", na=na, nb=nb, nc=nc, nk=nk, b_factor=b_factor),
                options=_opts(options, max_iter, tol, initial, focus, display))
 
 
-def oe(data, *, nb, nf, nk=1, options=None, max_iter=50, tol=None, initial="estimate", focus="prediction",
-       display=None):
-    return pem(data, PolySpec("oe", nb=nb, nf=nf, nk=nk),
+def oe(data, *, nb, nf, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
+       focus="prediction", display=None):
+    return pem(data, _spec("oe", nb=nb, nf=nf, nk=nk, b_factor=b_factor),
                options=_opts(options, max_iter, tol, initial, focus, display))
 
 
-def bj(data, *, nb, nc, nd, nf, nk=1, options=None, max_iter=50, tol=None, initial="estimate", focus="prediction",
-       display=None):
-    return pem(data, PolySpec("bj", nb=nb, nc=nc, nd=nd, nf=nf, nk=nk),
+def bj(data, *, nb, nc, nd, nf, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
+       focus="prediction", display=None):
+    return pem(data, _spec("bj", nb=nb, nc=nc, nd=nd, nf=nf, nk=nk, b_factor=b_factor),
                options=_opts(options, max_iter, tol, initial, focus, display))
 
 

@@ -35,6 +35,12 @@ class PolySpec:
         structure does not have).
     nk : int
         Input delay in samples (B has nk leading zeros).
+    b_factor : tuple of float
+        A known factor of B (coefficients in powers of q^-1, first one nonzero), e.g.
+        ``(1.0, -1.0)`` for a zero at z = 1.  ``nb`` then counts the free coefficients of the
+        other factor ``B'`` (B = q^-nk B' b_factor); :func:`~sysid.estimate.pem` fits ``B'`` on
+        the input filtered by the factor and reports the model with the whole ``B``.  The
+        default ``(1.0,)``: no known factor.
     """
 
     structure: str
@@ -44,6 +50,7 @@ class PolySpec:
     nd: int = 0
     nf: int = 0
     nk: int = 1
+    b_factor: tuple = (1.0,)
 
     def __post_init__(self):
         check_choice("structure", self.structure, ("arx", "armax", "oe", "bj"))
@@ -54,6 +61,13 @@ class PolySpec:
         for name in ("na", "nc", "nd", "nf"):
             if name not in allowed and getattr(self, name) != 0:
                 raise OptionError(f"{self.structure.upper()} has no {name} (got {name}={getattr(self, name)})")
+        try:
+            f = tuple(float(c) for c in self.b_factor)
+        except (TypeError, ValueError):
+            raise OptionError(f"b_factor must be a sequence of numbers, got {self.b_factor!r}") from None
+        if not f or not np.all(np.isfinite(f)) or f[0] == 0:
+            raise OptionError(f"b_factor must be finite numbers with a nonzero first coefficient, got {self.b_factor!r}")
+        object.__setattr__(self, "b_factor", f)
 
     @property
     def n_params(self):
