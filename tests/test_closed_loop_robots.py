@@ -102,3 +102,15 @@ def test_the_paper_preset_does_not_balance_these_robots(designed, tmp_path):
     assert np.abs(np.linalg.eigvals(A)).max() > 1
     with pytest.raises(RobotFell):
         run(paper, robot, SensorParams(), 15.0)
+
+
+def test_recovers_from_an_initial_tilt_and_tracks_a_large_step(designed):
+    robot, cas, _ = designed
+    res = simulate(ExperimentConfig(experiment="balance", seconds=10.0, robot=robot, excitation="none",
+                                    initial_tilt=0.1), seed=4, controller=cas.controller())
+    assert abs(res.states[-1, 1]) < 0.01  # upright again (tilt in rad)
+    res = simulate(ExperimentConfig(experiment="balance", seconds=30.0, robot=robot, excitation="none", sensors=QUIET),
+                   seed=4, controller=cas.controller(), reference=lambda t: (10.0 if t >= 1.0 else 0.0, 0.0))
+    theta = res.states[:, 0] - res.states[:, 1]
+    assert abs(theta[-1] - 10.0) < 0.02 * 10.0
+    assert np.abs(np.r_[res.signals["u1"], res.signals["u2"]]).max() <= cas.options.u_limit
