@@ -26,28 +26,22 @@ from pathlib import Path
 import numpy as np
 
 import sysid
-from sysid.design.cascade import close_forward_loop, design_cascade
+from sysid.design.cascade import close_forward_loop, design_cascade, forward_step
 from sysid.identify import IdentifyOptions, identify
 from sysid.sim import ROBOTS, SAMPLE_FAULTS, ExperimentConfig, RobotFell, SensorParams, simulate
 from sysid.sim.linear import planar_measurement_model
 
 TS = 0.005
 STEP = 0.5
-QUIET = SensorParams(gyro_noise_std=0.0, gyro_bias_b=0.0, gyro_bias_init_std=0.0, tilt_noise_std=0.0,
-                     encoder_cpr=2**24)
+QUIET = SensorParams.ideal()
 
 
 def linear_step(cas, robot, seconds=20.0):
-    A, B, C, Cu, Du = close_forward_loop(cas, *planar_measurement_model(robot))
-    rho = float(np.abs(np.linalg.eigvals(A)).max())
+    loop = close_forward_loop(cas, *planar_measurement_model(robot))
+    rho = float(np.abs(np.linalg.eigvals(loop[0])).max())
     if rho >= 1:
         return rho, None, None
-    x = np.zeros(len(A))
-    n = int(seconds / TS)
-    th, u = np.empty(n), np.empty(n)
-    for k in range(n):
-        th[k], u[k] = (C @ x)[0] * STEP, (Cu @ x)[0] * STEP + Du[0, 0] * STEP
-        x = A @ x + B[:, 0]
+    th, u = forward_step(loop, int(seconds / TS), amplitude=STEP)
     out = np.nonzero(np.abs(th - STEP) > 0.02 * STEP)[0]
     return rho, (out[-1] + 1) * TS if out.size else 0.0, float(np.abs(u).max())
 
@@ -83,7 +77,7 @@ def main(argv=None):
             for preset, zero in (("derived", True), ("paper", False)):
                 # the paper's preset needs its freely fitted tilt ARMAX (README, "Controller design")
                 ident = identify(ds, options=IdentifyOptions(tilt_zero_at_one=zero))
-                models = {f.key: f.result.model for f in ident.fitted}
+                models = sysid.load_models_from_identification(ident)
                 t0 = time.perf_counter()
                 with contextlib.redirect_stdout(io.StringIO()):
                     cas = design_cascade(models, preset=preset, levels=ident.levels)

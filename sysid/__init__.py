@@ -11,7 +11,7 @@ See ``docs/architecture.md``.
 from .data import Dataset, IOData, LogData, Segment
 from .errors import DataError, InputError, LogFormatError, OptionError, SchemaError
 from .estimate import PEMOptions, PEMResult, PolySpec, ProcessResult, armax, arx, bj, oe, pem, process_model
-from .identify import IdentifyOptions, identify, load_models
+from .identify import IdentifyOptions, identify, load_models, load_models_from_identification
 from .io import IngestReport, ReadOptions, load_schema, read_log, read_logs
 from .models import PolynomialModel, ProcessModel
 from .validate import compare, resid, select_order
@@ -46,6 +46,7 @@ __all__ = [
     "identify",
     "IdentifyOptions",
     "load_models",
+    "load_models_from_identification",
     "InputError",
     "LogFormatError",
     "SchemaError",

@@ -251,8 +251,7 @@ def load_models_from_identification(ident):
     return {f.key: f.result.model for f in ident.fitted}
 
 
-def load_models(path):
-    """Read a models.json: ``{"tilt": PolynomialModel, "wheel": ..., "theta1_u1": ProcessModel, ...}``."""
+def _read_models_json(path):
     path = Path(path)
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
@@ -262,6 +261,12 @@ def load_models(path):
         raise InputError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
     if not isinstance(doc, dict) or "models" not in doc:
         raise InputError(f"{path}: expected a models.json with a 'models' key")
+    return doc
+
+
+def load_models(path):
+    """Read a models.json: ``{"tilt": PolynomialModel, "wheel": ..., "theta1_u1": ProcessModel, ...}``."""
+    doc = _read_models_json(path)
     out = {}
     m = doc["models"]
     for key in ("tilt", "wheel"):
@@ -285,11 +290,7 @@ def load_models(path):
 
 def load_signal_levels(path):
     """The ``signal_levels`` of a models.json (None when it has none, e.g. no balance logs)."""
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: cannot read ({exc})") from None
-    return doc.get("signal_levels") if isinstance(doc, dict) else None
+    return _read_models_json(path).get("signal_levels")
 
 
 _SIGNALS = {"tilt": ("u", "phi_dot", "balance"), "wheel": ("phi_dot", "theta_dot", "balance"),

@@ -13,15 +13,14 @@ import pytest
 
 import sysid
 from sysid.cli import identify_main
-from sysid.design.cascade import close_forward_loop, design_cascade
+from sysid.design.cascade import close_forward_loop, design_cascade, forward_step
 from sysid.identify import load_signal_levels
 from sysid.sim import ROBOTS, SAMPLE_FAULTS, ExperimentConfig, RobotFell, SensorParams, simulate
 from sysid.sim.linear import planar_measurement_model
 
 TS = 0.005
 STEP = 0.5  # rad, wheel angle
-QUIET = SensorParams(gyro_noise_std=0.0, gyro_bias_b=0.0, gyro_bias_init_std=0.0, tilt_noise_std=0.0,
-                     encoder_cpr=2**24)
+QUIET = SensorParams.ideal()
 
 
 @pytest.fixture(scope="module", params=sorted(ROBOTS))
@@ -44,22 +43,14 @@ def designed(request, tmp_path_factory):
     return robot, cas, sysid.load_models(out / "models.json")
 
 
-def step_response(A, B, C, Cu, Du, n):
-    x = np.zeros(len(A))
-    th, u = np.empty(n), np.empty(n)
-    for k in range(n):
-        th[k], u[k] = (C @ x)[0] * STEP, (Cu @ x)[0] * STEP + Du[0, 0] * STEP
-        x = A @ x + B[:, 0]
-    return th, u
-
-
 def test_stable_and_tracks_on_the_linearised_robot(designed):
     robot, cas, _ = designed
-    A, B, C, Cu, Du = close_forward_loop(cas, *planar_measurement_model(robot))
+    loop = close_forward_loop(cas, *planar_measurement_model(robot))
+    A, B, C, _, _ = loop
     assert np.abs(np.linalg.eigvals(A)).max() < 1
     dc = (C @ np.linalg.solve(np.eye(len(A)) - A, B))[0, 0]
     assert dc == pytest.approx(1.0, rel=1e-6)  # no static error: exact, from the loop's DC gain
-    th, u = step_response(A, B, C, Cu, Du, int(20 / TS))
+    th, u = forward_step(loop, int(20 / TS), amplitude=STEP)
     assert np.abs(u).max() <= cas.options.u_limit
     assert np.abs(th[int(10 / TS):] - STEP).max() < 0.02 * STEP  # settled within 2 % after 10 s
 
@@ -97,7 +88,7 @@ def test_the_paper_preset_does_not_balance_these_robots(designed, tmp_path):
     log = simulate(ExperimentConfig(experiment="balance", seconds=60, robot=robot, link=SAMPLE_FAULTS),
                    seed=21).write(tmp_path / "balance.csv")
     free = sysid.identify(sysid.read_logs([log]), options=sysid.IdentifyOptions(tilt_zero_at_one=False))
-    paper = design_cascade({f.key: f.result.model for f in free.fitted}, preset="paper")
+    paper = design_cascade(sysid.load_models_from_identification(free), preset="paper")
     A, *_ = close_forward_loop(paper, *planar_measurement_model(robot))
     assert np.abs(np.linalg.eigvals(A)).max() > 1
     with pytest.raises(RobotFell):

@@ -8,7 +8,7 @@ from sysid.cli import main
 from sysid.sim import (ROBOTS, SAMPLE_FAULTS, ExperimentConfig, RobotFell, SensorParams, Stabilizer,
                        derivatives, design_stabilizer, get_robot, linearize, multisine, prbs, simulate)
 
-QUIET = SensorParams(gyro_noise_std=0, gyro_bias_b=0, gyro_bias_init_std=0, tilt_noise_std=0, encoder_cpr=10**7)
+QUIET = SensorParams.ideal()
 
 
 def fd_jacobian(p, h=1e-6):

@@ -10,8 +10,7 @@ from sysid.sim import ROBOTS, ExperimentConfig, SensorParams, simulate
 from sysid.sim.linear import planar_measurement_model
 
 TS = 0.005
-QUIET = SensorParams(gyro_noise_std=0.0, gyro_bias_b=0.0, gyro_bias_init_std=0.0, tilt_noise_std=0.0,
-                     encoder_cpr=2**24)
+QUIET = SensorParams.ideal()
 
 
 class LinearLQG:

@@ -50,7 +50,8 @@ from .servo import INTEGRATE, lqg_servo
 from .tilt import design_tilt_loop
 
 __all__ = ["CascadeOptions", "THETADOT_PLANTS", "Cascade", "design_cascade", "design_loops", "CascadeController",
-           "CONTROLLER_INPUTS", "CONTROLLER_OUTPUTS", "forward_plant", "close_forward_loop", "nominal_closed_loop"]
+           "CONTROLLER_INPUTS", "CONTROLLER_OUTPUTS", "forward_plant", "close_forward_loop", "forward_step",
+           "nominal_closed_loop"]
 
 CONTROLLER_INPUTS = ("r_theta", "r_psi", "theta", "theta_dot", "phi_dot", "psi_dot", "theta1_dot", "theta2_dot")
 CONTROLLER_OUTPUTS = ("u1", "u2")
@@ -183,17 +184,9 @@ class Cascade:
     def has_yaw(self):
         return self.yaw is not None
 
-    @property
-    def K_thetadot(self):
-        return self.thetadot_loop.K
-
-    @property
-    def K_thetadot_i(self):
-        return self.thetadot_loop.K_i
-
-    @property
-    def K_KF_thetadot(self):
-        return self.thetadot_loop.L
+    K_thetadot = property(lambda self: self.thetadot_loop.K)
+    K_thetadot_i = property(lambda self: self.thetadot_loop.K_i)
+    K_KF_thetadot = property(lambda self: self.thetadot_loop.L)
 
     def controller(self, *, saturate=True):
         """A step-by-step :class:`CascadeController` (with saturation and anti-windup)."""
@@ -408,14 +401,16 @@ def design_cascade(models, *, preset="derived", options=None, levels=None, u_lim
     from .presets import PRESETS, derived_options
 
     check_choice("preset", preset, PRESETS)
-    how = None
+    how = loops = None
     if options is not None:
         o, preset = options, "custom"
     elif preset == "paper":
         o = CascadeOptions() if u_limit is None else CascadeOptions(u_limit=u_limit)
     else:
-        o, how = derived_options(models, levels, u_limit=50.0 if u_limit is None else u_limit, rule=rule)
-    tilt, (A, B, C), sv = design_loops(models, o, T0)
+        o, how, loops = derived_options(models, levels, u_limit=50.0 if u_limit is None else u_limit, rule=rule)
+    if loops is None or T0 not in (None, models["tilt"].Ts):
+        loops = design_loops(models, o, T0)
+    tilt, (A, B, C), sv = loops
     T0 = T0 or models["tilt"].Ts
     notes = []
     yaw = None
@@ -581,6 +576,31 @@ def close_forward_loop(cascade, Ap, Bp, Cp):
     C = np.hstack((Cp[[0]], np.zeros((1, n_c))))
     Cu = np.hstack((u_y[None, :] @ Cp, u_x[None, :]))
     return A, B, C, Cu, np.array([[u_r]])
+
+
+def forward_step(loop, n, *, amplitude=1.0):
+    """Wheel angle and duty of a loop from :func:`close_forward_loop` for a step of ``r_theta``.
+
+    Parameters
+    ----------
+    loop : (A, B, C, Cu, Du)
+    n : int
+        Samples, from rest.
+    amplitude : float
+        Step height, rad.
+
+    Returns
+    -------
+    theta, u : ndarray (n,)
+    """
+    A, B, C, Cu, Du = loop
+    x = np.zeros(A.shape[0])
+    theta, u = np.empty(n), np.empty(n)
+    for k in range(n):
+        theta[k] = (C @ x)[0] * amplitude
+        u[k] = ((Cu @ x)[0] + Du[0, 0]) * amplitude
+        x = A @ x + B[:, 0]
+    return theta, u
 
 
 def nominal_closed_loop(cascade, models):

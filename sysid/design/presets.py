@@ -109,6 +109,9 @@ def derived_options(models, levels, *, u_limit=50.0, rule=None):
     options : CascadeOptions
     rule : dict
         The inputs and rules used (written to controller.json as ``derivation``).
+    loops : tuple
+        :func:`~sysid.design.cascade.design_loops` for ``options`` (the PID and PI gains do not
+        enter them), so the cascade need not design them again.
     """
     from .cascade import CascadeOptions, design_loops
     from .frequency import bandwidth
@@ -134,7 +137,8 @@ def derived_options(models, levels, *, u_limit=50.0, rule=None):
         kf_thetadot_qw=lv["u"] ** 2,
         pid_ki=0.0, pid_kd=0.0,
     )
-    _, _, sv = design_loops(models, replace(o, pid_kp=1.0))
+    loops = design_loops(models, o)
+    sv = loops[2]
     w_b = bandwidth(sv.A_cl, sv.G_cl, sv.C_y, models["tilt"].Ts)
     o = replace(o, pid_kp=c.pid_bandwidth_ratio * w_b)
     how = {
@@ -161,4 +165,4 @@ def derived_options(models, levels, *, u_limit=50.0, rule=None):
                     pi_psi_rule="Kp = yaw bandwidth / yaw gain, Ki = Kp x bandwidth / 10")
     else:
         how["pi_psi_rule"] = "yaw models incomplete: the paper's PI_psi numbers"
-    return o, how
+    return o, how, loops

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, check_choice
 from .frequency import peak_gain
 from .riccati import dlqr, kalman_current
 
@@ -127,8 +127,6 @@ def lqg_servo(A, B, C, J, T0, *, integral, q_output, r, kf_rv, q_integral=0.0, D
     InputError
         When a Riccati equation has no stabilising solution.
     """
-    from ..errors import check_choice
-
     check_choice("integrate", integrate, INTEGRATE)
     A, B, C, J = (np.atleast_2d(np.asarray(x, float)) for x in (A, B, C, J))
     n = A.shape[0]

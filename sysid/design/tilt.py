@@ -45,47 +45,40 @@ class TiltLoop:
     Attributes
     ----------
     A, B, C, J : ndarray
-        Realisation (1) of the tilt model.
-    K, K_i : ndarray, float
-        LQR gains: ``u = K_i x_i - K x_hat`` (``u = K_r r_phidot - K x_hat`` without integral action).
-    L : ndarray
-        KF_phidot gain ``K_KF_phidot``.
-    A_cl, G_cl, C_cl : ndarray
-        Closed loop (13), ``r_phidot -> phi_dot`` (states ``[x, x_hat]`` without integral action).
+        Realisation (1) of the tilt model (the one designed on, after ``model_order``).
+    servo : Servo
+        LQR_phidot + KF_phidot and their closed loop (:mod:`sysid.design.servo`).
     reduced : ReducedModel
         (14): two states, matched DC.
     reduction_error : float
         Largest relative error of (14) against (13) below ``error_band`` rad/s.
     error_band : float
     T0 : float
-    weights : dict
+
+    The gains and the closed loop (13) are those of ``servo``: ``K``, ``K_i`` (``u = K_i x_i - K
+    x_hat``, or ``u = K_r r_phidot - K x_hat`` without integral action), ``K_r``, ``L``
+    (``K_KF_phidot``), ``A_cl``, ``G_cl``, ``C_cl`` (``r_phidot -> phi_dot``; states ``[x, x_hat]``
+    without integral action).
     """
 
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
     J: np.ndarray
-    K: np.ndarray
-    K_i: float
-    L: np.ndarray
-    A_cl: np.ndarray
-    G_cl: np.ndarray
-    C_cl: np.ndarray
+    servo: object
     reduced: object
     reduction_error: float
     error_band: float
     T0: float
-    weights: dict
-    servo: object = None  # the Servo (gains, closed loop with the duty u as a second output)
 
-    @property
-    def K_r(self):
-        """Reference feedforward (0 with the paper's integral action)."""
-        return self.servo.K_r
-
-    @property
-    def integral(self):
-        return self.servo.integral
+    K = property(lambda self: self.servo.K)
+    K_i = property(lambda self: self.servo.K_i)
+    K_r = property(lambda self: self.servo.K_r)
+    L = property(lambda self: self.servo.L)
+    integral = property(lambda self: self.servo.integral)
+    A_cl = property(lambda self: self.servo.A_cl)
+    G_cl = property(lambda self: self.servo.G_cl)
+    C_cl = property(lambda self: self.servo.C_y)
 
     def closed_loop_poles(self):
         return np.linalg.eigvals(self.A_cl)
@@ -142,9 +135,7 @@ def design_tilt_loop(tilt_model, *, integral=True, q_integral=4000.0, q_output=2
     red = balanced_reduction(sv.A_cl, sv.G_cl, sv.C_y, np.zeros((1, 1)), reduced_order, Ts=T0, method="matchdc")
     band = error_band or 0.1 * np.pi / T0
     err = reduction_error(sv.A_cl, sv.G_cl, sv.C_y, red, T0, band)
-    return TiltLoop(A, B, C, J, sv.K, sv.K_i, sv.L, sv.A_cl, sv.G_cl, sv.C_y, red, err, float(band), T0,
-                    {"integral": integral, "q_integral": q_integral, "q_output": q_output, "r": r, "kf_rv": kf_rv},
-                    sv)
+    return TiltLoop(A, B, C, J, sv, red, err, float(band), T0)
 
 
 def reduction_error(A, B, C, red, T0, band):

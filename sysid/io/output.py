@@ -38,12 +38,11 @@ def to_matlab(obj):
     if obj is None:
         return np.zeros((0, 0))
     if isinstance(obj, list):
-        try:
-            arr = np.array(obj, dtype=float)
-            if arr.dtype == float and not any(isinstance(v, (bool, str, dict)) for v in _flat(obj)):
-                return arr
-        except (TypeError, ValueError):
-            pass
+        if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in _flat(obj)):
+            try:
+                return np.array(obj, dtype=float)
+            except ValueError:
+                pass  # ragged nested lists: a cell array
         cell = np.empty((len(obj),), dtype=object)
         for i, v in enumerate(obj):
             cell[i] = to_matlab(v)

@@ -52,18 +52,22 @@ class StabilizerParams:
         return asdict(self)
 
 
+def planar_continuous(robot):
+    """Continuous planar linearisation from duty ``u`` (both wheels), state ``[theta, phi, theta_dot, phi_dot]``."""
+    A, B = linearize(robot)
+    idx = [0, 1, 3, 4]
+    gain = robot.V_battery / robot.pwm_full_scale
+    return A[np.ix_(idx, idx)], (B[idx, 0] + B[idx, 1])[:, None] * gain
+
+
 def planar_model(robot, T0, delay):
     """Discrete planar model from duty ``u`` (both wheels) with ``delay`` samples of input delay.
 
     Returns ``(Ad, Bd)`` for the state ``[theta, phi, theta_dot, phi_dot, u(k-delay) ... u(k-1)]``.
     """
-    A, B = linearize(robot)
-    idx = [0, 1, 3, 4]
-    gain = robot.V_battery / robot.pwm_full_scale
-    Ac = A[np.ix_(idx, idx)]
-    Bc = (B[idx, 0] + B[idx, 1])[:, None] * gain
+    Ac, Bc = planar_continuous(robot)
     Ad, Bd, *_ = signal.cont2discrete((Ac, Bc, np.eye(4), np.zeros((4, 1))), T0, method="zoh")
-    return _add_delay(Ad, Bd, delay)
+    return add_input_delay(Ad, Bd, delay)
 
 
 def _yaw_model(robot, T0, delay):
@@ -72,10 +76,11 @@ def _yaw_model(robot, T0, delay):
     Ac = A[np.ix_([2, 5], [2, 5])]
     Bc = ((B[[2, 5], 1] - B[[2, 5], 0]) * gain)[:, None]  # u_t: +on the right, -on the left
     Ad, Bd, *_ = signal.cont2discrete((Ac, Bc, np.eye(2), np.zeros((2, 1))), T0, method="zoh")
-    return _add_delay(Ad, Bd, delay)
+    return add_input_delay(Ad, Bd, delay)
 
 
-def _add_delay(Ad, Bd, d):
+def add_input_delay(Ad, Bd, d):
+    """``(Ad, Bd)`` with ``d`` samples of input delay: the stored inputs ``u(k-d) .. u(k-1)`` follow the state."""
     n = Ad.shape[0]
     if d == 0:
         return Ad, Bd

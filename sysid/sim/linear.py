@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
-from .robot import get_robot, linearize
+from .controller import add_input_delay, planar_continuous
+from .robot import get_robot
 from .sensors import SensorParams
 
 __all__ = ["planar_measurement_model", "PLANAR_MEASUREMENTS"]
@@ -41,15 +42,11 @@ def planar_measurement_model(robot, *, T0=0.005, delay=2, sensors=None):
         ``x(k+1) = A x(k) + B u(k)``, ``y(k) = C x(k)`` with ``y`` ordered as
         :data:`PLANAR_MEASUREMENTS`; ``u`` in duty, angles in rad, rates in rad/s.
     """
-    p = get_robot(robot)
     sp = sensors or SensorParams()
-    Af, Bf = linearize(p)
-    idx = [0, 1, 3, 4]  # theta, phi, theta_dot, phi_dot
-    gain = p.V_battery / p.pwm_full_scale
+    Ap, Bp = planar_continuous(get_robot(robot))
     Ac = np.zeros((5, 5))
-    Ac[:4, :4] = Af[np.ix_(idx, idx)]
-    Bc = np.zeros((5, 1))
-    Bc[:4, 0] = (Bf[idx, 0] + Bf[idx, 1]) * gain
+    Ac[:4, :4] = Ap
+    Bc = np.vstack((Bp, [[0.0]]))
     if sp.gyro_lowpass_hz is None:
         Ac[4, 4] = -1.0  # unused state; the gyro reads phi_dot directly
         c_gyro = np.array([0, 0, 0, 1.0, 0])
@@ -58,21 +55,15 @@ def planar_measurement_model(robot, *, T0=0.005, delay=2, sensors=None):
         Ac[4, 3], Ac[4, 4] = wc, -wc
         c_gyro = np.array([0, 0, 0, 0, 1.0])
     Ad, Bd, *_ = signal.cont2discrete((Ac, Bc, np.eye(5), np.zeros((5, 1))), T0, method="zoh")
-    # states: [theta, phi, theta_dot, phi_dot, gyro, theta_rel(k-1), u(k-delay) .. u(k-1)]
-    n = 6 + delay
+    # states: [theta, phi, theta_dot, phi_dot, gyro, u(k-delay) .. u(k-1), theta_rel(k-1)]
+    Ax, Bx = add_input_delay(Ad, Bd, delay)
+    n = Ax.shape[0] + 1
     A = np.zeros((n, n))
-    B = np.zeros((n, 1))
-    A[:5, :5] = Ad
-    if delay:
-        A[:5, 6] = Bd[:, 0]
-        for i in range(delay - 1):
-            A[6 + i, 7 + i] = 1.0
-        B[-1, 0] = 1.0
-    else:
-        B[:5, 0] = Bd[:, 0]
-    A[5, 0], A[5, 1] = 1.0, -1.0  # theta_rel(k) stored for the next difference
+    A[:-1, :-1] = Ax
+    B = np.vstack((Bx, [[0.0]]))
+    A[-1, 0], A[-1, 1] = 1.0, -1.0  # theta_rel(k) stored for the next difference
     C = np.zeros((3, n))
     C[0, 0], C[0, 1] = 1.0, -1.0
-    C[1, 0], C[1, 1], C[1, 5] = 1 / T0, -1 / T0, -1 / T0
+    C[1, 0], C[1, 1], C[1, -1] = 1 / T0, -1 / T0, -1 / T0
     C[2, :5] = c_gyro
     return A, B, C

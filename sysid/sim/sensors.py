@@ -45,6 +45,12 @@ class SensorParams:
     def to_dict(self):
         return asdict(self)
 
+    @classmethod
+    def ideal(cls):
+        """No noise, no bias, effectively unquantised encoders (2^24 counts); the gyro filter stays."""
+        return cls(gyro_noise_std=0.0, gyro_bias_b=0.0, gyro_bias_init_std=0.0, tilt_noise_std=0.0,
+                   encoder_cpr=2**24)
+
 
 class Sensors:
     """Stateful sensor chain (one instance per simulation run).
