@@ -75,11 +75,11 @@ def _stable(p):
     return bool(np.all(np.abs(r) < 1.0))
 
 
-def lqg_controller(A, B, F=(1.0,), *, rho=1.0, q_input=1.0, r_meas=1.0):
+def lqg_controller(A, B, F=(1.0,), *, rho=1.0, q_input=1.0, r_meas=1.0, q_state=0.0):
     """A stabilising LQG output-feedback controller for the plant ``B / (A F)``.
 
     The plant is realised in state space (``scipy.signal.tf2ss``); the
-    controller is the discrete LQR (state weight ``C'C``, input weight
+    controller is the discrete LQR (state weight ``C'C + q_state I``, input weight
     ``rho``) with a one-step Kalman predictor (process noise ``q_input`` on
     the input channel, measurement noise ``r_meas``):
     ``x(k+1) = (A - B K - L C) x(k) + L y(k)``, ``u(k) = -K x(k)``.
@@ -96,7 +96,7 @@ def lqg_controller(A, B, F=(1.0,), *, rho=1.0, q_input=1.0, r_meas=1.0):
     with warnings.catch_warnings():  # leading zeros of B (the delay) are expected here
         warnings.simplefilter("ignore", signal.BadCoefficients)
         Ad, Bd, Cd, _ = signal.tf2ss(num, den)
-    P = linalg.solve_discrete_are(Ad, Bd, Cd.T @ Cd, np.array([[rho]]))
+    P = linalg.solve_discrete_are(Ad, Bd, Cd.T @ Cd + q_state * np.eye(len(Ad)), np.array([[rho]]))
     K = np.linalg.solve(rho + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
     S = linalg.solve_discrete_are(Ad.T, Cd.T, q_input * Bd @ Bd.T + 1e-12 * np.eye(len(Ad)), np.array([[r_meas]]))
     L = Ad @ S @ Cd.T / (Cd @ S @ Cd.T + r_meas)
