@@ -127,6 +127,28 @@ def test_analytic_gradient_matches_finite_differences(structure):
         np.testing.assert_allclose(g, gfd, rtol=1e-5, atol=1e-8 * np.abs(gfd).max())
 
 
+@pytest.mark.parametrize("structure", ["arx", "armax", "oe", "bj"])
+@pytest.mark.parametrize("initial,offsets", [("zero", (True, True)), ("estimate", (False, False)),
+                                             ("estimate", (True, False))])
+def test_jacobian_is_the_exact_derivative_of_the_projected_residuals(structure, initial, offsets):
+    """Against central differences of the residuals themselves (not only the gradient): the
+    Golub-Pereyra term of the variable projection is in, so a Gauss-Newton step predicts the
+    actual decrease (Kaufman's approximation alone is 3-6 % off here)."""
+    spec = {"arx": PolySpec("arx", na=3, nb=2, nk=2), "armax": PolySpec("armax", na=3, nb=2, nc=2, nk=1),
+            "oe": PolySpec("oe", nb=2, nf=3, nk=1), "bj": PolySpec("bj", nb=2, nc=2, nd=2, nf=2, nk=1)}[structure]
+    rng = np.random.default_rng(1)
+    segs = [(rng.standard_normal(400) + 1.0, rng.standard_normal(400) - 0.5),
+            (rng.standard_normal(300), rng.standard_normal(300))]
+    theta = engine.stabilize(spec, 0.3 * rng.standard_normal(spec.n_params))
+    ev = engine.evaluate(spec, theta, segs, initial=initial, offsets=offsets)
+    h = 1e-6
+    J_fd = np.column_stack([
+        (engine.evaluate(spec, theta + h * e, segs, jacobian=False, initial=initial, offsets=offsets).eps
+         - engine.evaluate(spec, theta - h * e, segs, jacobian=False, initial=initial, offsets=offsets).eps) / (2 * h)
+        for e in np.eye(spec.n_params)])
+    assert np.linalg.norm(ev.J - J_fd) < 1e-7 * np.linalg.norm(J_fd)
+
+
 def test_first_order_models_closed_loop_and_two_inputs():
     d, truth = closed_loop_first_order(K=8.5867, T=0.1328, controller=([0.0, 0.05], [1.0]), noise_std=0.5,
                                        N=8000, seed=6)

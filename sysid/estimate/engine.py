@@ -15,10 +15,13 @@ general model the one-step prediction error and its gradient are
    \frac{\partial\varepsilon}{\partial d_i} = \frac{1}{C} v(t-i)
 
 each a single ``scipy.signal.lfilter`` pass plus shifts: no finite differences.
-The search is Levenberg-Marquardt on column-scaled Jacobians, solved through
-a QR factorisation of ``[J, eps]`` (never the normal equations), with the
-roots of ``C``, ``D`` and ``F`` reflected into the unit disc after every
-step.  ``A`` is left free: it may be unstable.
+Per segment, the initial states of the predictor's filters and (optionally) constant
+offsets are nuisance parameters, eliminated by variable projection with the exact
+(Golub-Pereyra) Jacobian, see :func:`evaluate`.  The search is Levenberg-Marquardt as a
+trust-region method on column-scaled Jacobians, solved through a QR factorisation of
+``[J, eps]`` (never the normal equations) and the SVD of its small R factor, with the
+roots of ``C``, ``D`` and ``F`` reflected into the unit disc after every step.  ``A`` is
+left free: it may be unstable.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import linalg, signal
+from scipy.optimize import brentq
 
 __all__ = ["Evaluation", "evaluate", "levenberg_marquardt", "poly_search", "covariance", "stabilize", "reflect",
            "scaled_r_factor"]
@@ -60,23 +64,34 @@ def _filter_states(A, B, C, D, F):
     return max(len(B), len(F)) - 1, len(A) - 1, max(len(D), len(C)) - 1
 
 
-def _free_responses(A, B, C, D, F, L):
-    """Responses (first L samples) of the prediction error to unit initial states of its filters."""
-    zeros = np.zeros(L)
-    nbf, na, ndc = _filter_states(A, B, C, D, F)
+def _state_counts(A, B, C, D, F):
+    """Initial-state columns used per filter group (B/F, A, D/C), without duplicates.
+
+    ``lfilter``'s initial state ``zi`` adds ``zi[t]`` to the recursion's equation at time ``t``
+    (``F w = B u + zi``), so the free responses of the prediction error are
+    ``-(D/CF) delta_j`` (``j`` below the B/F state size), ``(D/C) delta_j`` and
+    ``(1/C) delta_j``.  Without D and F (ARX, ARMAX) the three groups are the same filter
+    ``1/C`` up to sign, and only the largest group is kept.
+    """
+    sizes = _filter_states(A, B, C, D, F)
+    if len(D) == 1 and len(F) == 1:
+        keep = int(np.argmax(sizes))
+        return tuple(m if i == keep else 0 for i, m in enumerate(sizes))
+    return sizes
+
+
+def _free_responses(A, B, C, D, F, L, counts):
+    """Responses (first L samples) of the prediction error to unit initial states (see _state_counts)."""
+    imp = np.zeros(L)
+    imp[0] = 1.0
     cols = []
-    for j in range(nbf):
-        zi = np.zeros(nbf)
-        zi[j] = 1.0
-        cols.append(-signal.lfilter(D, C, signal.lfilter(B, F, zeros, zi=zi)[0]))
-    for j in range(na):
-        zi = np.zeros(na)
-        zi[j] = 1.0
-        cols.append(signal.lfilter(D, C, signal.lfilter(A, [1.0], zeros, zi=zi)[0]))
-    for j in range(ndc):
-        zi = np.zeros(ndc)
-        zi[j] = 1.0
-        cols.append(signal.lfilter(D, C, zeros, zi=zi)[0])
+    for num, den, m in zip((-D, D, [1.0]), (np.convolve(C, F), C, C), counts):
+        if m:
+            h = signal.lfilter(num, den, imp)
+            for j in range(m):
+                col = np.zeros(L)
+                col[j:] = h[: L - j]
+                cols.append(col)
     return np.column_stack(cols) if cols else np.zeros((L, 0))
 
 
@@ -90,9 +105,20 @@ def _ic_horizon(C, F, n):
     return int(min(n, max(64, np.ceil(np.log(1e-10) / np.log(rho)) + 64)))
 
 
+def _backward(num, den, x, *, step=False):
+    """``rho(s) = sum_t x(t) h(t - s)``: correlation of ``x`` with the impulse (or step) response of num/den."""
+    if step:
+        den = np.convolve(den, [1.0, -1.0])
+    return signal.lfilter(num, den, x[::-1])[::-1]
+
+
 @dataclass
 class Evaluation:
-    """Stacked prediction errors (and Jacobian) over all segments."""
+    """Stacked prediction errors (and Jacobian) over all segments.
+
+    ``n_ic`` counts the nuisance parameters estimated per segment (initial states and
+    offsets), i.e. the degrees of freedom they take.
+    """
 
     eps: np.ndarray
     J: np.ndarray | None
@@ -103,8 +129,23 @@ class Evaluation:
         return float(self.eps @ self.eps)
 
 
-def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None):
-    """Prediction errors, optionally the Jacobian, over all segments.
+def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None, offsets=(False, False)):
+    r"""Prediction errors, optionally the Jacobian, over all segments.
+
+    Every segment has its own nuisance parameters ``x``: the predictor's initial states
+    (``initial="estimate"``) and constant offsets of the output and the input
+    (``offsets``), i.e. the model is ``A (y - y0) = B/F (u - u0) + C/D e``.  They enter the
+    prediction errors linearly, ``eps = eps0(theta) + M(theta) x``, and are eliminated by
+    variable projection: ``eps = P(theta) eps0`` with ``P`` the projection onto the
+    orthogonal complement of the range of ``M``.  The Jacobian is the exact derivative of
+    that projected residual (Golub and Pereyra):
+
+    .. math:: J = P\,\partial_	heta arepsilon|_x - (M^+)^T (\partial_	heta M)^T arepsilon
+
+    whose first term is the derivative at fixed ``x`` along the corrected trajectories and
+    whose second term (dropped by Kaufman's approximation) involves only the filters that
+    ``M`` depends on.  Without the second term the Gauss-Newton step is exact only in the
+    gradient, and the search converges linearly on data with slow noise roots.
 
     Parameters
     ----------
@@ -116,6 +157,8 @@ def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None)
     initial : {"zero", "estimate"}
     free : ndarray of bool, optional
         Columns of the Jacobian to compute (default all).
+    offsets : (bool, bool)
+        Estimate a constant offset of the output, of the input, per segment.
 
     Returns
     -------
@@ -125,39 +168,65 @@ def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None)
     sl = spec.slices()
     p = spec.n_params
     free = np.ones(p, bool) if free is None else free
+    off_y, off_u = bool(offsets[0]), bool(offsets[1])
+    estimate_ic = initial == "estimate"
+    nuisance = estimate_ic or off_y or off_u
     CF = np.convolve(C, F)
     total = sum(len(y) for y, _ in segments)
     eps_all = np.empty(total)
     J_all = np.empty((total, int(free.sum())), order="F") if jacobian else None
     col_of = np.cumsum(free) - 1
     n_ic = 0
-    horizon = _ic_horizon(C, F, total) if initial == "estimate" else 0
+    horizon = _ic_horizon(C, F, total) if nuisance else 0
     row = 0
     nbf, na_s, ndc = _filter_states(A, B, C, D, F)
+    counts = _state_counts(A, B, C, D, F) if estimate_ic else (0, 0, 0)
+    n_state = sum(counts)
     for y, u in segments:
         n = len(y)
         w = signal.lfilter(B, F, u)
         v = signal.lfilter(A, [1.0], y) - w
         eps = signal.lfilter(D, C, v)
-        Q = None
-        if initial == "estimate":
+        basis = None
+        if nuisance:
             L = min(n, horizon)
-            M = _free_responses(A, B, C, D, F, L)
-            if M.shape[1]:
-                # least-squares initial states, then every signal with those states, so that the
-                # Jacobian below is taken along the actual (initial-state corrected) trajectories
-                U_, sv, Vt = np.linalg.svd(M, full_matrices=False)
-                keep = sv > sv[0] * 1e-10 if sv[0] > 0 else np.zeros(len(sv), bool)
-                Q = U_[:, keep]
-                z = -(Vt[keep].T @ ((Q.T @ eps[:L]) / sv[keep]))
-                z1, z2, z3 = z[:nbf], z[nbf : nbf + na_s], z[nbf + na_s :]
-                if nbf:
-                    w = signal.lfilter(B, F, u, zi=z1)[0]
-                Ay = signal.lfilter(A, [1.0], y, zi=z2)[0] if na_s else signal.lfilter(A, [1.0], y)
-                v = Ay - w
-                eps = signal.lfilter(D, C, v, zi=z3)[0] if ndc else signal.lfilter(D, C, v)
-                n_ic += Q.shape[1]
-        Jseg = None
+            nt = n - L
+            head, tail = [], []
+            if n_state:
+                head.append(_free_responses(A, B, C, D, F, L, counts))
+                tail.append(np.zeros(n_state))
+            ones = np.ones(L)
+            if off_y:  # d eps / d y0 = -(D/C) A 1
+                head.append(-signal.lfilter(D, C, signal.lfilter(A, [1.0], ones))[:, None])
+                tail.append([-D.sum() * A.sum() / C.sum()])
+            if off_u:  # d eps / d u0 = (D/CF) B 1
+                head.append(signal.lfilter(D, CF, signal.lfilter(B, [1.0], ones))[:, None])
+                tail.append([D.sum() * B.sum() / CF.sum()])
+            M = np.hstack(head)
+            if nt:  # rows beyond the horizon: the transients have decayed, every row is `tail`
+                M = np.vstack((M, np.sqrt(nt) * np.concatenate(tail)[None, :]))
+            colnorm = np.sqrt(np.sum(M**2, axis=0))
+            colnorm[colnorm == 0] = 1.0
+            U_, sv, Vt = np.linalg.svd(M / colnorm, full_matrices=False)  # rank decided on unit columns
+            keep = sv > sv[0] * 1e-10 if sv[0] > 0 else np.zeros(len(sv), bool)
+            U_, sv, Vt = U_[:, keep], sv[keep], Vt[keep] / colnorm  # V' D^-1: back to M's columns
+            e_c = eps[:L] if not nt else np.r_[eps[:L], eps[L:].sum() / np.sqrt(nt)]
+            x = -(Vt.T @ ((U_.T @ e_c) / sv))
+            z = x[:n_state]
+            y0 = x[n_state] if off_y else 0.0
+            u0 = x[n_state + off_y] if off_u else 0.0
+            m1, m2, _ = counts
+            z1 = np.pad(z[:m1], (0, nbf - m1))
+            z2 = np.pad(z[m1 : m1 + m2], (0, na_s - m2))
+            z3 = np.pad(z[m1 + m2 :], (0, ndc - (n_state - m1 - m2)))
+            yc, uc = y - y0, u - u0
+            w = signal.lfilter(B, F, uc, zi=z1)[0] if len(z1) else signal.lfilter(B, F, uc)
+            Ay = signal.lfilter(A, [1.0], yc, zi=z2)[0] if len(z2) else signal.lfilter(A, [1.0], yc)
+            v = Ay - w
+            eps = signal.lfilter(D, C, v, zi=z3)[0] if len(z3) else signal.lfilter(D, C, v)
+            n_ic += len(sv)
+            basis = (U_, sv, Vt, L, nt)
+            y, u = yc, uc
         if jacobian:
             Jseg = J_all[row : row + n]
 
@@ -182,11 +251,107 @@ def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None)
                 put("c", signal.lfilter([1.0], C, eps), 1, -1.0)
             if spec.nd and free[sl["d"]].any():
                 put("d", signal.lfilter([1.0], C, v), 1, 1.0)
-        if Q is not None and jacobian:
-            Jseg[:L] -= Q @ (Q.T @ Jseg[:L])
+            if basis is not None:
+                G = _nuisance_derivative_products(spec, (A, B, C, D, F), eps, basis, free, col_of,
+                                                  counts=counts, off_y=off_y, off_u=off_u)
+                _project(Jseg, basis, G)
         eps_all[row : row + n] = eps
         row += n
     return Evaluation(eps_all, J_all, n_ic)
+
+
+def _project(J, basis, G):
+    """``J <- P J - (M^+)^T G`` in place, with ``M = U S V'`` given in compressed rows.
+
+    The compressed basis has ``L`` head rows and, when ``nt > 0``, one more row standing for
+    ``nt`` identical tail rows (scaled by ``sqrt(nt)``).
+    """
+    U_, sv, Vt, L, nt = basis
+    Uh = U_[:L]
+    QtJ = Uh.T @ J[:L]
+    if nt:
+        ut = U_[L] / np.sqrt(nt)
+        QtJ += np.outer(ut, J[L:].sum(axis=0))
+    coef = QtJ + (Vt @ G) / sv[:, None]
+    J[:L] -= Uh @ coef
+    if nt:
+        J[L:] -= ut @ coef
+
+
+def _nuisance_derivative_products(spec, polys, r, basis, free, col_of, *, counts, off_y, off_u):
+    """``G = (d M / d theta)' r``: one column per free parameter, one row per column of ``M``.
+
+    Every column of ``M`` is a filter (a ratio of C, D, F, A, B) applied to a unit impulse
+    (initial states) or step (offsets); its derivative with respect to a coefficient is
+    another filter applied to the shifted impulse or step, so every product with ``r`` is a
+    value of one backward-filtered correlation sequence.
+    """
+    A, B, C, D, F = polys
+    sl = spec.slices()
+    L = basis[3]
+    nbf, na_s, ndc = counts
+    n_state = nbf + na_s + ndc
+    m_cols = n_state + off_y + off_u
+    G = np.zeros((m_cols, int(free.sum())))
+    rh = r[:L]
+    C2, CF = np.convolve(C, C), np.convolve(C, F)
+
+    def add(row, letter, seq, base_lag):
+        """G[row, theta_letter_i] += seq[base_lag + i]."""
+        s = sl[letter]
+        for i in range(s.stop - s.start):
+            k = s.start + i
+            if free[k]:
+                j = base_lag + i
+                if j < len(seq):
+                    G[row, col_of[k]] += seq[j]
+
+    # initial-state columns: group 1 -(D/CF) delta_j, group 2 (D/C) delta_j, group 3 (1/C) delta_j
+    if n_state:
+        cache = {}
+
+        def corr(key, num, den):
+            if key not in cache:
+                cache[key] = _backward(num, den, rh)
+            return cache[key]
+
+        col = 0
+        for j in range(nbf):
+            if spec.nc:
+                add(col, "c", corr("D/C2F", D, np.convolve(C2, F)), j + 1)
+            if spec.nd:
+                add(col, "d", -corr("1/CF", [1.0], CF), j + 1)
+            if spec.nf:
+                add(col, "f", corr("D/CF2", D, np.convolve(CF, F)), j + 1)
+            col += 1
+        for j in range(na_s):
+            if spec.nc:
+                add(col, "c", -corr("D/C2", D, C2), j + 1)
+            if spec.nd:
+                add(col, "d", corr("1/C", [1.0], C), j + 1)
+            col += 1
+        for j in range(ndc):
+            if spec.nc:
+                add(col, "c", -corr("1/C2", [1.0], C2), j + 1)
+            col += 1
+    row = n_state
+    if off_y:  # -(D/C) A 1
+        if spec.na:
+            add(row, "a", -_backward(D, C, r, step=True), 1)
+        if spec.nc:
+            add(row, "c", _backward(np.convolve(D, A), C2, r, step=True), 1)
+        if spec.nd:
+            add(row, "d", -_backward(A, C, r, step=True), 1)
+        row += 1
+    if off_u:  # (D/CF) B 1
+        add(row, "b", _backward(D, CF, r, step=True), spec.nk)
+        if spec.nc:
+            add(row, "c", -_backward(np.convolve(D, B), np.convolve(C2, F), r, step=True), 1)
+        if spec.nd:
+            add(row, "d", _backward(B, CF, r, step=True), 1)
+        if spec.nf:
+            add(row, "f", -_backward(np.convolve(D, B), np.convolve(CF, F), r, step=True), 1)
+    return G
 
 
 def _gram(J, eps, scale):
@@ -214,7 +379,7 @@ def scaled_r_factor(J, eps, scale):
         if d.min() > 1e-7 * d.max():
             T = linalg.solve_triangular(R1, np.eye(p + 1), lower=False, check_finite=False)
             T[:p] /= scale[:, None]
-            Q1 = np.asfortranarray(J @ T[:p])
+            Q1 = linalg.blas.dgemm(1.0, J, T[:p])  # Fortran order, as dger needs
             Q1 = linalg.blas.dger(1.0, eps, T[p], a=Q1, overwrite_a=True)  # + eps T[p] in place
             R2 = linalg.cholesky(Q1.T @ Q1, lower=False, check_finite=False)
             return R2 @ R1
@@ -233,8 +398,34 @@ class SearchResult:
     history: list
 
 
+def _damping_for_radius(sv, c, radius):
+    """``lambda >= 0`` for which the damped step ``|d(lambda)| = radius`` (``d_i = s_i c_i / (s_i^2 + lambda)``)."""
+    top = sv[0] ** 2
+
+    def excess(t):
+        return np.log(np.linalg.norm(sv * c / (sv**2 + np.exp(t))) + 1e-300) - np.log(radius)
+
+    lo, hi = np.log(top * 1e-30), np.log(top * 1e12)
+    if excess(lo) <= 0:
+        return float(np.exp(lo))
+    if excess(hi) >= 0:
+        return float(np.exp(hi))
+    return float(np.exp(brentq(excess, lo, hi, xtol=1e-3)))
+
+
 def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, project=None):
     """Minimise the sum of squared residuals ``fun(theta).eps`` over the free parameters.
+
+    Levenberg-Marquardt as a trust-region method (Moré's, as in MINPACK) in the
+    column-scaled coordinates of the Jacobian: the step is the Gauss-Newton step when it lies
+    within the trust radius, otherwise the damped step whose length equals the radius (the
+    damping found from the SVD of the small R factor).  The radius shrinks to a quarter of
+    the step after a step whose actual decrease is below a quarter of the decrease the linear
+    model predicted, and grows to three times the step after one above three quarters.
+    Identified polynomial models are badly conditioned (scaled condition numbers of 1e8
+    occur on closed-loop data); a damping parameter with a floor, or one that jumps by a
+    fixed factor, shrinks the step in the weak directions by orders of magnitude and makes
+    the search crawl, while a radius adapts to the step length itself.
 
     Parameters
     ----------
@@ -264,11 +455,11 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
     theta = project(np.asarray(theta0, float).copy())
     ev = fun(theta, jacobian=True)
     history = [ev.V]
-    mu = 1e-6
     termination = "maximum number of iterations reached"
     it = 0
     if not free.any() or max_iter == 0:
         return SearchResult(theta, ev, 0, "no free parameters" if not free.any() else "max_iter = 0", history)
+    radius = None
     while it < max_iter:
         scale = np.sqrt(np.sum(ev.J**2, axis=0))
         scale[scale == 0] = 1.0
@@ -282,24 +473,37 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
                            f"below {limit:.2g}")
             break
         it += 1
+        Us, sv, Vst = np.linalg.svd(Rj)
+        c = Us.T @ qe
+        keep = sv > 1e-15 * sv[0]
+        sv, c, Vst = sv[keep], c[keep], Vst[keep]
+        gn = sv * c / sv**2
+        gn_norm = float(np.linalg.norm(gn))
+        radius = gn_norm if radius is None else radius
         improved = False
-        while mu < 1e12:
-            # min |Rj d + qe|^2 + mu |d|^2  (scaled coordinates): a small (2k x k) problem
-            step = linalg.lstsq(np.vstack((Rj, np.sqrt(mu) * np.eye(k))), np.concatenate((-qe, np.zeros(k))),
-                                check_finite=False, lapack_driver="gelsy")[0] / scale
+        for _ in range(60):
+            if gn_norm <= radius:
+                coef = gn
+            else:
+                lam = _damping_for_radius(sv, c, radius)
+                coef = sv * c / (sv**2 + lam)
+            d = -(Vst.T @ coef)
+            d_norm = float(np.linalg.norm(coef))
+            model_drop = float(np.sum(c**2) - np.sum((c - sv * coef) ** 2))  # |qe|^2 - |Rj d + qe|^2
             cand = theta.copy()
-            cand[free] += step
+            cand[free] += d / scale
             cand = project(cand)
             try:
                 with np.errstate(all="ignore"):
                     ev_new = fun(cand, jacobian=False)
-                ok = np.isfinite(ev_new.V) and ev_new.V < ev.V
+                ok = bool(np.isfinite(ev_new.V) and ev_new.V < ev.V)
             except (np.linalg.LinAlgError, ValueError, FloatingPointError):
                 ok = False  # a wild trial step: treat as no decrease
-            if ok:
+            ratio = (ev.V - ev_new.V) / model_drop if ok and model_drop > 0 else 0.0
+            if ok and ratio > 1e-4:
                 improved = True
                 break
-            mu *= 10.0
+            radius = 0.25 * d_norm
         if not improved:
             termination = "no further decrease of the loss along the search direction"
             break
@@ -307,19 +511,24 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
         theta = cand
         ev = fun(theta, jacobian=True)
         history.append(ev.V)
-        mu = max(mu / 10.0, 1e-12)
+        if ratio < 0.25:
+            radius = 0.25 * d_norm
+        elif ratio > 0.75:
+            radius = max(radius, 3.0 * d_norm)
         if display is not None:
-            display(f"iteration {it}: loss {ev.V / len(ev.eps):.6g}, relative decrease {rel:.3g}, lambda {mu:.1e}")
+            display(f"iteration {it}: loss {ev.V / len(ev.eps):.6g}, relative decrease {rel:.3g}, "
+                    f"gain ratio {ratio:.2f}, step {d_norm:.3g} ({d_norm / gn_norm:.2g} of Gauss-Newton)")
         if tol is not None and rel < tol:
             termination = f"relative loss decrease {rel:.2g} below tolerance {tol:g}"
             break
     return SearchResult(theta, ev, it, termination, history)
 
 
-def poly_search(spec, theta0, segments, *, max_iter, tol, initial, free=None, display=None):
+def poly_search(spec, theta0, segments, *, max_iter, tol, initial, free=None, display=None,
+                offsets=(False, False)):
     """:func:`levenberg_marquardt` for a polynomial structure, with C, D, F kept stable."""
     def fun(theta, jacobian=True):
-        return evaluate(spec, theta, segments, jacobian=jacobian, initial=initial, free=free)
+        return evaluate(spec, theta, segments, jacobian=jacobian, initial=initial, free=free, offsets=offsets)
 
     return levenberg_marquardt(fun, theta0, max_iter=max_iter, tol=tol, free=free, display=display,
                                project=lambda th: stabilize(spec, th))

@@ -16,7 +16,22 @@ from .init import initial_theta
 from .threads import single_blas_thread
 from .spec import PEMOptions, PolySpec
 
-__all__ = ["PEMResult", "pem", "arx", "armax", "oe", "bj", "check_data"]
+__all__ = ["PEMResult", "pem", "arx", "armax", "oe", "bj", "check_data", "offset_flags"]
+
+
+def offset_flags(options, spec):
+    """Which offsets (output, input) the engine estimates per segment for these options.
+
+    With estimated initial states an output offset holds them all (see
+    :class:`~sysid.estimate.spec.PEMOptions`); with zero initial states the input offset is
+    estimated too, unless a known factor of B removes it (a zero at z = 1: the filtered input
+    has no offset).
+    """
+    if options.offsets == "none":
+        return (False, False)
+    if options.initial == "estimate":
+        return (True, False)
+    return (True, abs(float(np.sum(spec.b_factor))) > 1e-9)
 
 
 def check_data(data, n_params, max_lag, *, pe_order, what):
@@ -182,7 +197,8 @@ def _search_simulation_focus(spec, segments, theta0, options):
             raise InputError("focus='simulation' needs a stable plant: the initial A is unstable "
                              "(a balancing robot's tilt model); use focus='prediction'")
         r = engine.poly_search(oe_spec, oe_spec.pack([1.0], B0, [1.0], [1.0], A0), segments,
-                                       max_iter=options.max_iter, tol=options.tol, initial=options.initial)
+                                       max_iter=options.max_iter, tol=options.tol, initial=options.initial,
+                               offsets=offset_flags(options, spec))
         _, B, _, _, F = oe_spec.unpack(r.theta)
         theta = theta0.copy()
         theta[sl["a"]] = F[1:]
@@ -193,7 +209,8 @@ def _search_simulation_focus(spec, segments, theta0, options):
         oe_spec = PolySpec("oe", nb=spec.nb, nf=spec.nf, nk=spec.nk)
         _, B0, _, _, F0 = spec.unpack(theta0)
         r = engine.poly_search(oe_spec, oe_spec.pack([1.0], B0, [1.0], [1.0], F0), segments,
-                                       max_iter=options.max_iter, tol=options.tol, initial=options.initial)
+                                       max_iter=options.max_iter, tol=options.tol, initial=options.initial,
+                               offsets=offset_flags(options, spec))
         _, B, _, _, F = oe_spec.unpack(r.theta)
         theta = theta0.copy()
         theta[sl["b"]] = B[spec.nk:]
@@ -203,7 +220,8 @@ def _search_simulation_focus(spec, segments, theta0, options):
     noise_free = ~G_free
     if noise_free.any():
         r2 = engine.poly_search(spec, theta, segments, max_iter=options.max_iter, tol=options.tol,
-                                        initial=options.initial, free=noise_free, display=options.display)
+                                initial=options.initial, free=noise_free, display=options.display,
+                                offsets=offset_flags(options, spec))
         return engine.SearchResult(r2.theta, r2.evaluation, r.iterations + r2.iterations,
                                    r2.termination, r.history + r2.history)
     return engine.SearchResult(theta, r.evaluation, r.iterations, r.termination, r.history)
@@ -244,14 +262,15 @@ def pem(data, spec, *, options=None, theta0=None):
         theta0 = np.asarray(theta0, float)
         if theta0.shape != (spec.n_params,):
             raise InputError(f"theta0 must have shape ({spec.n_params},), got {theta0.shape}")
+    offsets = offset_flags(options, spec)
     with single_blas_thread(sum(len(y) for y, _ in fitted)):
         if options.focus == "simulation":
             search = _search_simulation_focus(search_spec, fitted, theta0, options)
         else:
             search = engine.poly_search(search_spec, theta0, fitted, max_iter=options.max_iter, tol=options.tol,
-                                        initial=options.initial, display=options.display)
+                                        initial=options.initial, display=options.display, offsets=offsets)
         theta = search.theta
-        ev = engine.evaluate(search_spec, theta, fitted, initial=options.initial)
+        ev = engine.evaluate(search_spec, theta, fitted, initial=options.initial, offsets=offsets)
         N = len(ev.eps)
         p = spec.n_params
         dof = max(N - p - ev.n_ic, 1)
@@ -297,10 +316,10 @@ def pem(data, spec, *, options=None, theta0=None):
     )
 
 
-def _opts(options, max_iter, tol, initial, focus, display):
+def _opts(options, max_iter, tol, initial, focus, display, offsets):
     if options is not None:
         return options
-    return PEMOptions(max_iter=max_iter, tol=tol, initial=initial, focus=focus, display=display)
+    return PEMOptions(max_iter=max_iter, tol=tol, initial=initial, focus=focus, display=display, offsets=offsets)
 
 
 _SEARCH_DOC = """
@@ -309,7 +328,8 @@ _SEARCH_DOC = """
     tilt rate of a balancing robot); ``nb`` still counts the whole B.
     Keyword options (or ``options=PEMOptions(...)``, which then wins): ``max_iter``,
     ``tol``, ``initial`` ("zero" | "estimate"), ``focus`` ("prediction" | "simulation"),
-    ``display`` (callable); see :class:`~sysid.estimate.spec.PEMOptions`.
+    ``display`` (callable), ``offsets`` ("none" | "estimate": constant offsets per segment
+    estimated with the model); see :class:`~sysid.estimate.spec.PEMOptions`.
     Returns a :class:`PEMResult`.
 """
 
@@ -327,27 +347,27 @@ def _spec(structure, *, nb, b_factor, **orders):
 
 
 def arx(data, *, na, nb, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
-        focus="prediction", display=None):
+        focus="prediction", display=None, offsets="none"):
     return pem(data, _spec("arx", na=na, nb=nb, nk=nk, b_factor=b_factor),
-               options=_opts(options, max_iter, tol, initial, focus, display))
+               options=_opts(options, max_iter, tol, initial, focus, display, offsets))
 
 
 def armax(data, *, na, nb, nc, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
-          focus="prediction", display=None):
+          focus="prediction", display=None, offsets="none"):
     return pem(data, _spec("armax", na=na, nb=nb, nc=nc, nk=nk, b_factor=b_factor),
-               options=_opts(options, max_iter, tol, initial, focus, display))
+               options=_opts(options, max_iter, tol, initial, focus, display, offsets))
 
 
 def oe(data, *, nb, nf, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
-       focus="prediction", display=None):
+       focus="prediction", display=None, offsets="none"):
     return pem(data, _spec("oe", nb=nb, nf=nf, nk=nk, b_factor=b_factor),
-               options=_opts(options, max_iter, tol, initial, focus, display))
+               options=_opts(options, max_iter, tol, initial, focus, display, offsets))
 
 
 def bj(data, *, nb, nc, nd, nf, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
-       focus="prediction", display=None):
+       focus="prediction", display=None, offsets="none"):
     return pem(data, _spec("bj", nb=nb, nc=nc, nd=nd, nf=nf, nk=nk, b_factor=b_factor),
-               options=_opts(options, max_iter, tol, initial, focus, display))
+               options=_opts(options, max_iter, tol, initial, focus, display, offsets))
 
 
 arx.__doc__ = "ARX model ``A y = B u + e`` (least-squares start, then the PEM search).\n" + _SEARCH_DOC

@@ -9,10 +9,11 @@ import numpy as np
 
 from ..errors import OptionError, check_choice
 
-__all__ = ["PolySpec", "PEMOptions", "INITIAL", "FOCUS"]
+__all__ = ["PolySpec", "PEMOptions", "INITIAL", "FOCUS", "OFFSETS"]
 
 INITIAL = ("zero", "estimate")
 FOCUS = ("prediction", "simulation")
+OFFSETS = ("none", "estimate")
 
 
 def _order(name, value, minimum=0):
@@ -140,6 +141,16 @@ class PEMOptions:
     display : callable, optional
         Called with a one-line progress message each iteration (the library
         never prints).
+    offsets : {"none", "estimate"}
+        ``"estimate"``: every segment has unknown constant offsets (operating point),
+        estimated jointly with the model and projected out like the initial states, i.e.
+        the model is ``A (y - y0) = B/F (u - u0) + C/D e`` per segment.  With estimated
+        initial states one output offset per segment holds them all (an input offset's
+        response differs from an output offset's only by a transient that the initial
+        states already hold); with ``initial="zero"`` both are estimated.  Unlike
+        subtracting each segment's sample mean (``IOData.detrend``), this costs no accuracy
+        on short closed-loop segments of an unstable plant, whose means are partly response.
+        ``"none"`` (default, as MATLAB's estimators): the data are taken as they are.
     """
 
     max_iter: int = 50
@@ -147,10 +158,12 @@ class PEMOptions:
     initial: str = "estimate"
     focus: str = "prediction"
     display: Callable | None = None
+    offsets: str = "none"
 
     def __post_init__(self):
         check_choice("initial", self.initial, INITIAL)
         check_choice("focus", self.focus, FOCUS)
+        check_choice("offsets", self.offsets, OFFSETS)
         if not (isinstance(self.max_iter, int) and self.max_iter >= 0):
             raise OptionError(f"max_iter must be a non-negative integer, got {self.max_iter!r}")
         if self.tol is not None and not (isinstance(self.tol, (int, float)) and self.tol >= 0):

@@ -164,6 +164,21 @@ def _stabilising_lqg(A, B, F, *, rho, margin=0.9995):
     raise InputError("no stabilising LQG controller found for this draw")  # pragma: no cover
 
 
+def _noise_for_snr(A, B, C, D, F, controller, r_amplitude, r_band, snr, seed):
+    """Innovation standard deviation for which the closed-loop output's excitation-driven part has
+    ``snr`` times the standard deviation of its noise-driven part (measured on 20,000 samples)."""
+    from .excitation import prbs
+
+    Kn, Kd = controller
+    P = characteristic_polynomial(A, B, F, Kn, Kd)
+    n = 20_000
+    r = prbs(n, amplitude=r_amplitude, band=r_band, seed=seed)
+    e = np.random.default_rng(seed).standard_normal(n)
+    y_r = signal.lfilter(np.convolve(B, Kd), P, r)[n // 4:]
+    y_e = signal.lfilter(np.convolve(np.convolve(C, F), Kd), np.convolve(D, P), e)[n // 4:]
+    return float(np.std(y_r) / (snr * np.std(y_e)))
+
+
 def random_tilt_plant(seed, *, Ts=0.005, noise_std=None):
     """A random ``u -> phi_dot`` plant of a balancing robot (ARMAX(7, 7, 7, 3) truth).
 
@@ -172,8 +187,9 @@ def random_tilt_plant(seed, *, Ts=0.005, noise_std=None):
     with damping 0.05-0.3; a fast pole in [-200, -100]; a zero at s = 0.  ZOH at ``Ts`` with two
     samples of transport delay (nk = 3).  The noise polynomial ``C`` has a real root in
     [0.90, 0.95], one complex pair of modulus 0.5-0.9 and four other real roots.  The gain is
-    chosen so that the plant's peak gain is of the order of 1; the noise level gives a
-    signal-to-noise ratio of a few (``noise_std`` overrides it).
+    chosen so that the plant's peak gain is 1; the innovation variance is chosen so that, in
+    the closed loop, the excitation-driven part of ``phi_dot`` has 2-10 times the standard
+    deviation of its noise-driven part (``noise_std`` overrides it).
 
     Returns
     -------
@@ -192,12 +208,14 @@ def random_tilt_plant(seed, *, Ts=0.005, noise_std=None):
     num = num / peak
     B, A = zoh_polynomials(num, den, Ts, delay=2)
     C = _noise_roots(rng, 7, r_max=0.95)
-    lam = 0.05 if noise_std is None else float(noise_std)
-    truth = Truth(A, B, C, np.array([1.0]), np.array([1.0]), lam**2, Ts)
-    controller = _stabilising_lqg(A, B, np.array([1.0]), rho=_uniform(rng, 0.3, 3.0))
+    one = np.array([1.0])
+    controller = _stabilising_lqg(A, B, one, rho=_uniform(rng, 0.3, 3.0))
+    amp, band, snr = _uniform(rng, 0.5, 2.0), (0.0, _uniform(rng, 0.2, 1.0)), _uniform(rng, 2.0, 10.0)
+    lam = (_noise_for_snr(A, B, C, one, one, controller, amp, band, snr, int(rng.integers(2**31)))
+           if noise_std is None else float(noise_std))
+    truth = Truth(A, B, C, one, one, lam**2, Ts)
     return PlantDraw(truth=truth, structure="armax", orders=dict(na=7, nb=len(B) - 3, nc=7, nd=0, nf=0, nk=3),
-                     controller=controller, r_amplitude=_uniform(rng, 0.5, 2.0),
-                     r_band=(0.0, _uniform(rng, 0.2, 1.0)), seed=int(seed),
+                     controller=controller, r_amplitude=amp, r_band=band, seed=int(seed),
                      description=dict(unstable_pole=pu, stable_pole=-ps, motor=-motor, gyro=-gyro,
                                       mode_frequency=wn, mode_damping=zeta, fast_pole=-fast,
                                       C_roots=np.roots(C).tolist()))
@@ -210,7 +228,8 @@ def random_wheel_plant(seed, *, Ts=0.005, noise_std=None):
     modulus 0.6-0.9 and three other real poles in [0.1, 0.85]; ``B`` has three coefficients
     whose zeros lie in [-0.9, 0.9]; ``C`` roots: one in [0.4, 0.8] and a complex pair; ``D``: a
     root in [0.965, 0.985] and two in [0.3, 0.9].  The loop is closed by an LQG controller on
-    the plant ``B/F``.
+    the plant ``B/F``; the noise level gives a closed-loop signal-to-noise ratio (standard
+    deviations of ``theta_dot``) of 2-10, as for the tilt plant.
 
     Returns
     -------
@@ -227,10 +246,12 @@ def random_wheel_plant(seed, *, Ts=0.005, noise_std=None):
     rc, angc = _uniform(rng, 0.3, 0.8), _uniform(rng, 0.3, 2.0)
     C = np.real(np.poly([_uniform(rng, 0.4, 0.8), rc * np.exp(1j * angc), rc * np.exp(-1j * angc)]))
     D = np.real(np.poly([_uniform(rng, 0.965, 0.985), _uniform(rng, 0.3, 0.9), _uniform(rng, 0.3, 0.9)]))
-    lam = 0.02 if noise_std is None else float(noise_std)
-    truth = Truth(np.array([1.0]), B, C, D, F, lam**2, Ts)
-    controller = _stabilising_lqg(np.r_[1.0], B, F, rho=_uniform(rng, 1.0, 20.0))
+    one = np.array([1.0])
+    controller = _stabilising_lqg(one, B, F, rho=_uniform(rng, 1.0, 20.0))
+    amp, band, snr = _uniform(rng, 0.5, 2.0), (0.0, _uniform(rng, 0.2, 1.0)), _uniform(rng, 2.0, 10.0)
+    lam = (_noise_for_snr(one, B, C, D, F, controller, amp, band, snr, int(rng.integers(2**31)))
+           if noise_std is None else float(noise_std))
+    truth = Truth(one, B, C, D, F, lam**2, Ts)
     return PlantDraw(truth=truth, structure="bj", orders=dict(na=0, nb=3, nc=3, nd=3, nf=7, nk=1),
-                     controller=controller, r_amplitude=_uniform(rng, 0.5, 2.0),
-                     r_band=(0.0, _uniform(rng, 0.2, 1.0)), seed=int(seed),
+                     controller=controller, r_amplitude=amp, r_band=band, seed=int(seed),
                      description=dict(F_roots=np.roots(F).tolist(), D_roots=np.roots(D).tolist()))
