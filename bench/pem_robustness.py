@@ -1,7 +1,8 @@
 """Monte Carlo robustness of the PEM search on realistic closed-loop data.
 
 For each of ``--draws`` random plants of the physical classes in :mod:`sysid.sim.plants`
-(the tilt plant ``u -> phi_dot`` as ARMAX(7, 7, 7, 3), the wheel plant ``phi_dot -> theta_dot``
+(the tilt plant ``u -> phi_dot`` as ARMAX(7, 7, 7, 3), free (``armax``) and with the known zero
+at z = 1 held as ``identify`` fits it (``armax-zero``); the wheel plant ``phi_dot -> theta_dot``
 as BJ(nb=3, nc=3, nd=3, nf=7, nk=1)), two 60 s closed-loop logs at 200 Hz are simulated,
 cut at random link gaps, and fitted by ``sysid.armax`` / ``sysid.bj`` with their defaults.
 Printed per structure:
@@ -37,26 +38,19 @@ from pathlib import Path
 import numpy as np
 
 import sysid
-from sysid.estimate import engine, polyfit
+from sysid.estimate import polyfit
 from sysid.sim.plants import random_tilt_plant, random_wheel_plant
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def fit(draw, data):
+def fit(draw, data, structure):
     o = draw.orders
-    if draw.structure == "armax":
+    if structure == "armax":
         return sysid.armax(data, na=o["na"], nb=o["nb"], nc=o["nc"], nk=o["nk"])
+    if structure == "armax-zero":  # identify's tilt fit: the zero at z = 1 held
+        return sysid.armax(data, na=o["na"], nb=o["nb"], nc=o["nc"], nk=o["nk"], b_factor=(1.0, -1.0))
     return sysid.bj(data, nb=o["nb"], nc=o["nc"], nd=o["nd"], nf=o["nf"], nk=o["nk"])
-
-
-def truth_loss(result, draw, data):
-    t = draw.truth
-    theta = result.spec.pack(t.A, t.B, t.C, t.D, t.F)
-    segs = [(y[:, 0], u[:, 0]) for y, u in zip(data.outputs, data.inputs)]
-    ev = engine.evaluate(result.spec, theta, segs, jacobian=False, initial=result.options.initial,
-                         offsets=polyfit.offset_flags(result.options, result.spec))
-    return ev.V, theta
 
 
 @contextlib.contextmanager
@@ -84,18 +78,17 @@ def engine_from(commit):
 
 
 def run(structure, draws, first_seed):
-    make = random_tilt_plant if structure == "armax" else random_wheel_plant
+    make = random_wheel_plant if structure == "bj" else random_tilt_plant
     rows = []
     for seed in range(first_seed, first_seed + draws):
         draw = make(seed)
         data, _ = draw.simulate()
         t0 = time.perf_counter()
-        r = fit(draw, data)
+        r = fit(draw, data, structure)
         dt = time.perf_counter() - t0
-        V_true, theta = truth_loss(r, draw, data)
-        N = r.n_samples
-        dV = N * (r.loss * N - V_true) / V_true
-        d = r.parameters - theta
+        _, dV = draw.true_loss(r, data)
+        t = draw.truth
+        d = r.parameters - r.spec.pack(t.A, t.B, t.C, t.D, t.F)
         z = float(d @ np.linalg.pinv(r.cov, rcond=1e-12, hermitian=True) @ d) / len(d)  # d' F d / p
         rows.append(dict(seed=seed, dV=dV, converged=r.termination.startswith("converged"), it=r.iterations,
                          t=dt, z=z, segments=data.n_experiments))
@@ -121,7 +114,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--draws", type=int, default=100)
     ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--structures", nargs="+", default=["armax", "bj"], choices=["armax", "bj"])
+    ap.add_argument("--structures", nargs="+", default=["armax", "armax-zero", "bj"],
+                    choices=["armax", "armax-zero", "bj"])
     ap.add_argument("--previous", default=None, help="git commit whose search engine to compare with")
     a = ap.parse_args(argv)
     print(f"{'search':<22} {'draws':>5} {'global':>7} {'converged':>9} {'it med':>6} {'it 95':>6} "

@@ -254,3 +254,33 @@ def test_known_zero_at_one_is_held_and_the_rest_is_consistent():
     assert "fixed factor" in r.summary()
     with pytest.raises(sysid.OptionError, match="nb must be >= 2"):
         sysid.armax(d, na=7, nb=1, nc=7, nk=3, b_factor=(1.0, -1.0))
+
+
+def normalised_error(result, truth):
+    """d' F d / p with d = estimate - truth, F the inverse of the reported covariance (1: efficient)."""
+    d = result.parameters - truth
+    return float(d @ np.linalg.pinv(result.cov, hermitian=True, rcond=1e-12) @ d) / len(d)
+
+
+def test_offsets_estimated_with_the_model_cost_no_accuracy_unlike_segment_means():
+    """Short closed-loop segments (5 s) of an unstable plant, each with its own random offsets on
+    y and u.  Estimating the offsets in the predictor is efficient (d'Fd/p near 1, the mean over
+    4 x 21 parameters is chi-square/84: below 1.6 with probability 0.999); subtracting each
+    segment's mean (MATLAB's detrend) is not, because the mean of a short segment of an
+    unstable loop is partly response; ignoring the offsets is grossly biased."""
+    from scipy import stats
+
+    bound = stats.chi2.ppf(0.999, 84) / 84
+    joint, means = [], []
+    for seed in range(4):
+        data, _ = closed_loop_poly(A=ARMAX_A, B=ARMAX_B, C=ARMAX_C, controller=ARMAX_CONTROLLER, N=[1000] * 24,
+                                   noise_std=0.1, seed=seed)
+        rng = np.random.default_rng(seed)
+        biased = IOData(y=[y[:, 0] + rng.normal(0, 2) for y in data.outputs],
+                        u=[u[:, 0] + rng.normal(0, 2) for u in data.inputs], Ts=data.Ts)
+        joint.append(normalised_error(sysid.armax(biased, na=7, nb=7, nc=7, nk=3, offsets="estimate"), ARMAX_TRUTH))
+        means.append(normalised_error(sysid.armax(data.detrend("constant"), na=7, nb=7, nc=7, nk=3), ARMAX_TRUTH))
+        if seed == 0:
+            assert normalised_error(sysid.armax(biased, na=7, nb=7, nc=7, nk=3), ARMAX_TRUTH) > 1e3
+    assert np.mean(joint) < bound
+    assert np.mean(means) > bound

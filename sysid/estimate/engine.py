@@ -129,6 +129,37 @@ class Evaluation:
         return float(self.eps @ self.eps)
 
 
+def _nuisance_basis(A, B, C, D, F, L, nt, counts, off_y, off_u):
+    """SVD ``(U, s, V' D^-1)`` of the nuisance matrix ``M`` of one segment, in compressed rows.
+
+    ``M``'s columns are the free responses of the initial states (:func:`_free_responses`)
+    and the responses to unit offsets of the output and the input; its first ``L`` rows are
+    the transients, and when ``nt > 0`` one more row, scaled by ``sqrt(nt)``, stands for the
+    ``nt`` identical rows after them.  The rank is decided on unit-norm columns.
+    """
+    head, tail = [], []
+    n_state = sum(counts)
+    if n_state:
+        head.append(_free_responses(A, B, C, D, F, L, counts))
+        tail.append(np.zeros(n_state))
+    ones = np.ones(L)
+    if off_y:  # d eps / d y0 = -(D/C) A 1
+        head.append(-signal.lfilter(D, C, signal.lfilter(A, [1.0], ones))[:, None])
+        tail.append([-D.sum() * A.sum() / C.sum()])
+    if off_u:  # d eps / d u0 = (D/CF) B 1
+        CF = np.convolve(C, F)
+        head.append(signal.lfilter(D, CF, signal.lfilter(B, [1.0], ones))[:, None])
+        tail.append([D.sum() * B.sum() / CF.sum()])
+    M = np.hstack(head)
+    if nt:  # rows beyond the horizon: the transients have decayed, every row is `tail`
+        M = np.vstack((M, np.sqrt(nt) * np.concatenate(tail)[None, :]))
+    colnorm = np.sqrt(np.sum(M**2, axis=0))
+    colnorm[colnorm == 0] = 1.0
+    U_, sv, Vt = np.linalg.svd(M / colnorm, full_matrices=False)
+    keep = sv > sv[0] * 1e-10 if sv[0] > 0 else np.zeros(len(sv), bool)
+    return U_[:, keep], sv[keep], Vt[keep] / colnorm  # V' D^-1: back to M's columns
+
+
 def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None, offsets=(False, False)):
     r"""Prediction errors, optionally the Jacobian, over all segments.
 
@@ -182,6 +213,7 @@ def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None,
     nbf, na_s, ndc = _filter_states(A, B, C, D, F)
     counts = _state_counts(A, B, C, D, F) if estimate_ic else (0, 0, 0)
     n_state = sum(counts)
+    cache = {}
     for y, u in segments:
         n = len(y)
         w = signal.lfilter(B, F, u)
@@ -191,25 +223,10 @@ def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None,
         if nuisance:
             L = min(n, horizon)
             nt = n - L
-            head, tail = [], []
-            if n_state:
-                head.append(_free_responses(A, B, C, D, F, L, counts))
-                tail.append(np.zeros(n_state))
-            ones = np.ones(L)
-            if off_y:  # d eps / d y0 = -(D/C) A 1
-                head.append(-signal.lfilter(D, C, signal.lfilter(A, [1.0], ones))[:, None])
-                tail.append([-D.sum() * A.sum() / C.sum()])
-            if off_u:  # d eps / d u0 = (D/CF) B 1
-                head.append(signal.lfilter(D, CF, signal.lfilter(B, [1.0], ones))[:, None])
-                tail.append([D.sum() * B.sum() / CF.sum()])
-            M = np.hstack(head)
-            if nt:  # rows beyond the horizon: the transients have decayed, every row is `tail`
-                M = np.vstack((M, np.sqrt(nt) * np.concatenate(tail)[None, :]))
-            colnorm = np.sqrt(np.sum(M**2, axis=0))
-            colnorm[colnorm == 0] = 1.0
-            U_, sv, Vt = np.linalg.svd(M / colnorm, full_matrices=False)  # rank decided on unit columns
-            keep = sv > sv[0] * 1e-10 if sv[0] > 0 else np.zeros(len(sv), bool)
-            U_, sv, Vt = U_[:, keep], sv[keep], Vt[keep] / colnorm  # V' D^-1: back to M's columns
+            key = (L, nt if (off_y or off_u) else min(nt, 1))  # M depends on the segment only through these
+            if key not in cache:
+                cache[key] = _nuisance_basis(A, B, C, D, F, L, nt, counts, off_y, off_u)
+            U_, sv, Vt = cache[key]
             e_c = eps[:L] if not nt else np.r_[eps[:L], eps[L:].sum() / np.sqrt(nt)]
             x = -(Vt.T @ ((U_.T @ e_c) / sv))
             z = x[:n_state]
@@ -524,14 +541,106 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
     return SearchResult(theta, ev, it, termination, history)
 
 
+def _drop_roots(p, roots, idx, *, monic):
+    """``p`` (powers of q^-1) with the roots ``roots[idx]`` (and their conjugates) moved to 0."""
+    r = roots.copy()
+    for i in idx:
+        j = int(np.argmin(np.abs(r - np.conj(roots[i]))))  # the conjugate partner (itself if real)
+        r[i] = 0.0
+        r[j] = 0.0
+    lead = 1.0 if monic else p[0]
+    out = lead * np.real(np.poly(r))
+    return np.pad(out, (0, len(p) - len(out)))
+
+
+def cancellation_candidates(spec, theta, *, tol=0.03):
+    """Parameter vectors with each near pole-zero cancellation of the model removed.
+
+    A local minimum of the prediction-error loss often holds a pair of nearly equal roots in a
+    numerator and a denominator (``B`` and ``F`` or ``A``, ``C`` and ``D`` or ``A``): a degree
+    of freedom spent on nothing.  For each pair closer than ``tol`` the candidate has both
+    roots (with their conjugates; in ARMAX also a root of the other polynomial sharing the
+    pole) moved to 0, i.e. it is the lower-order model padded with free coefficients.  A
+    search restarted from it may reach a lower minimum.
+
+    Returns
+    -------
+    list of ndarray
+    """
+    A, B, C, D, F = spec.unpack(theta)
+    nk = spec.nk
+    Bp = B[nk:]
+    polys = {"A": A, "B": Bp, "C": C, "D": D, "F": F}
+    pairs = [("B", "F"), ("C", "D")] if spec.structure in ("oe", "bj") else [("B", "A"), ("C", "A")]
+    out = []
+    for num, den in pairs:
+        if len(polys[num]) < 2 or len(polys[den]) < 2 or not np.any(polys[num][1:]):
+            continue
+        zn, zd = np.roots(polys[num]), np.roots(polys[den])
+        if not len(zn) or not len(zd):
+            continue
+        dist = np.abs(zn[:, None] - zd[None, :])
+        dist[:, np.abs(zd) >= 1.0] = np.inf  # an unstable pole of a stabilised loop is never an idle one
+        i, j = np.unravel_index(np.argmin(dist), dist.shape)
+        if dist[i, j] >= tol or abs(zd[j]) < 1e-6:
+            continue
+        new = dict(polys)
+        new[num] = _drop_roots(polys[num], zn, [i], monic=num != "B")
+        new[den] = _drop_roots(polys[den], zd, [j], monic=True)
+        if den == "A":  # the other numerator sharing this pole of A cancels it too: drop it there as well
+            other = "C" if num == "B" else "B"
+            zo = np.roots(polys[other]) if len(polys[other]) > 1 and np.any(polys[other][1:]) else np.zeros(0)
+            if len(zo) and np.min(np.abs(zo - zd[j])) < tol:
+                new[other] = _drop_roots(polys[other], zo, [int(np.argmin(np.abs(zo - zd[j])))], monic=other != "B")
+        out.append(spec.pack(new["A"], np.r_[np.zeros(nk), new["B"]], new["C"], new["D"], new["F"]))
+    return out
+
+
 def poly_search(spec, theta0, segments, *, max_iter, tol, initial, free=None, display=None,
-                offsets=(False, False)):
-    """:func:`levenberg_marquardt` for a polynomial structure, with C, D, F kept stable."""
+                offsets=(False, False), max_restarts=2):
+    """:func:`levenberg_marquardt` for a polynomial structure, with C, D, F kept stable.
+
+    When the converged model holds a near pole-zero cancellation, the search is restarted
+    from the model without it (:func:`cancellation_candidates`, at most ``max_restarts``
+    times) and the lower minimum is kept; the iterations of every search are counted.
+    """
     def fun(theta, jacobian=True):
         return evaluate(spec, theta, segments, jacobian=jacobian, initial=initial, free=free, offsets=offsets)
 
-    return levenberg_marquardt(fun, theta0, max_iter=max_iter, tol=tol, free=free, display=display,
-                               project=lambda th: stabilize(spec, th))
+    def search(th0):
+        return levenberg_marquardt(fun, th0, max_iter=max_iter, tol=tol, free=free, display=display,
+                                   project=lambda th: stabilize(spec, th))
+
+    best = search(theta0)
+    if free is not None and not np.all(free):
+        return best
+    iterations, history = best.iterations, list(best.history)
+    tried = 0
+    while tried < max_restarts:
+        candidates = cancellation_candidates(spec, best.theta)
+        if not candidates:
+            break
+        improved = False
+        for th in candidates[: max_restarts - tried]:
+            tried += 1
+            r = search(th)
+            iterations += r.iterations
+            if r.evaluation.V < best.evaluation.V and not r.termination.startswith("no further"):
+                best, improved = r, True
+                history += r.history
+                break
+        if not improved:
+            break
+    termination = best.termination
+    if termination.startswith("no further"):
+        _, _, C, D, F = spec.unpack(best.theta)
+        edge = [(name, float(np.abs(np.roots(p)).max())) for name, p in (("C", C), ("D", D), ("F", F))
+                if len(p) > 1 and np.abs(np.roots(p)).max() > 0.999]
+        if edge:
+            name, rho = max(edge, key=lambda e: e[1])
+            termination = (f"converged on the stability boundary: {name} has a root at |z| = {rho:.4f}; the loss "
+                           f"has no lower point among stable {name}")
+    return SearchResult(best.theta, best.evaluation, iterations, termination, history)
 
 
 def covariance(J, noise_variance, *, rcond=1e-10):

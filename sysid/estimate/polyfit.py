@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import signal
+from scipy import linalg, signal
 
 from ..data import IOData
 from ..errors import DataError, InputError, OptionError
@@ -66,7 +66,7 @@ def check_data(data, n_params, max_lag, *, pe_order, what):
             n = len(u)
             k = min(k, n // 2)
             H = np.column_stack([u[k - 1 - lag : n - lag] for lag in range(k)])
-            s = np.linalg.svd(H / np.sqrt(n), compute_uv=False)
+            s = np.linalg.svd(linalg.qr(H / np.sqrt(n), mode="r", check_finite=False)[0], compute_uv=False)
             if s[-1] <= 1e-8 * s[0]:
                 raise DataError(
                     f"{what}: input {name!r} is not persistently exciting of order {pe_order} "

@@ -130,6 +130,47 @@ class PlantDraw:
         return IOData(y=ys, u=us, Ts=Ts), truth
 
 
+    def true_loss(self, result, data):
+        """The loss at the true parameters on the data ``result`` was fitted on, and its excess.
+
+        Parameters
+        ----------
+        result : PEMResult
+            A fit of this draw's structure on ``data`` (with its options: initial states,
+            offsets, a held factor of B).
+        data : IOData
+
+        Returns
+        -------
+        V_true : float
+            Sum of squared prediction errors at the true parameters.
+        excess : float
+            ``N (V_hat - V_true) / V_true``: at or below 0 when the fit reached the global
+            minimum (which lies about ``-p`` below the truth for a correct structure).
+        """
+        from ..estimate import PolySpec, engine
+        from ..estimate.polyfit import offset_flags
+
+        t = self.truth
+        segs = [(y[:, 0], u[:, 0]) for y, u in zip(data.outputs, data.inputs)]
+        spec = result.spec
+        theta = spec.pack(t.A, t.B, t.C, t.D, t.F)
+        factor = np.asarray(result.b_factor, float)
+        m = len(factor) - 1
+        if m:  # B' on the input filtered by the held factor, as the fit saw it
+            segs = [(y[m:], signal.lfilter(factor, [1.0], u)[m:]) for y, u in segs]
+            quotient, rest = np.polydiv(np.trim_zeros(t.B, "f")[::-1], factor[::-1])
+            if np.abs(rest).max() > 1e-9 * np.abs(t.B).max():
+                raise InputError(f"the true B has no factor {tuple(factor)}")
+            spec = PolySpec(spec.structure, na=spec.na, nb=spec.nb - m, nc=spec.nc, nd=spec.nd, nf=spec.nf,
+                            nk=spec.nk)
+            theta = spec.pack(t.A, np.r_[np.zeros(spec.nk), quotient[::-1]], t.C, t.D, t.F)
+        V = engine.evaluate(spec, theta, segs, jacobian=False, initial=result.options.initial,
+                            offsets=offset_flags(result.options, result.spec)).V
+        N = result.n_samples
+        return V, float(N * (result.loss * N - V) / V)
+
+
 def _uniform(rng, lo, hi):
     return float(rng.uniform(lo, hi))
 
@@ -207,6 +248,9 @@ def random_tilt_plant(seed, *, Ts=0.005, noise_std=None):
     peak = np.max(np.abs(np.polyval(num, 1j * w) / np.polyval(den, 1j * w)))
     num = num / peak
     B, A = zoh_polynomials(num, den, Ts, delay=2)
+    # the zero at s = 0 maps to an exact zero at z = 1: make it exact in floating point too
+    quotient = np.polydiv(np.trim_zeros(B, "f")[::-1], np.array([-1.0, 1.0]))[0][::-1]
+    B = np.r_[np.zeros(3), np.convolve(quotient, [1.0, -1.0])]
     C = _noise_roots(rng, 7, r_max=0.95)
     one = np.array([1.0])
     controller = _stabilising_lqg(A, B, one, rho=_uniform(rng, 0.3, 3.0))
