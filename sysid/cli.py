@@ -50,7 +50,7 @@ def _pem_options(args):
     from .estimate import PEMOptions
 
     return PEMOptions(max_iter=args.max_iter, tol=args.tol, initial=args.initial, focus=args.focus,
-                      display=(lambda msg: print(f"  {msg}", file=sys.stderr)) if args.verbose else None)
+                      offsets=args.offsets, display=(lambda msg: print(f"  {msg}", file=sys.stderr)) if args.verbose else None)
 
 
 def _delay(text):
@@ -195,8 +195,11 @@ def _add_fit_args(p):
                    help="input delay of the first-order yaw models (default 0; 'estimate' searches a grid)")
     p.add_argument("--motor-delay", type=_delay, default="estimate", metavar="SECONDS|estimate",
                    help="input delay of the u -> theta_dot motor model (default estimate: whole samples up to 50 ms)")
-    p.add_argument("--detrend", choices=("constant", "linear", "none"), default="constant",
-                   help="removed from every segment's signals before fitting (default constant: the mean)")
+    p.add_argument("--detrend", choices=("constant", "linear", "none"), default="none",
+                   help="removed from every segment's signals before fitting (default none: offsets are "
+                        "estimated with the models, see --offsets; constant: the mean, as MATLAB's detrend)")
+    p.add_argument("--offsets", choices=("estimate", "none"), default="estimate",
+                   help="a constant offset per segment estimated jointly with every model (default estimate)")
     p.add_argument("--max-iter", type=int, default=50, help="maximum PEM iterations (default 50)")
     p.add_argument("--tol", type=float, default=None,
                    help="relative loss decrease that stops the search (default: 0.01/N, the remaining "

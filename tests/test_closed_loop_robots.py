@@ -84,11 +84,20 @@ def test_the_paper_preset_does_not_balance_these_robots(designed, tmp_path):
     robot, _, models = designed
     with pytest.raises(sysid.InputError, match="zero at z = 1"):
         design_cascade(models, preset="paper")
-    # ... and on the paper's freely fitted ARMAX it is designed, but the robot falls
+    # ... and on the paper's freely fitted ARMAX either its Riccati equation has no solution (a fully
+    # converged free fit puts the zero within 1e-4 of z = 1, where the integral state is uncontrollable,
+    # as on the exact model) or it is designed, but the loop is unstable and the robot falls
     log = simulate(ExperimentConfig(experiment="balance", seconds=60, robot=robot, link=SAMPLE_FAULTS),
                    seed=21).write(tmp_path / "balance.csv")
     free = sysid.identify(sysid.read_logs([log]), options=sysid.IdentifyOptions(tilt_zero_at_one=False))
-    paper = design_cascade(sysid.load_models_from_identification(free), preset="paper")
+    free_models = sysid.load_models_from_identification(free)
+    try:
+        paper = design_cascade(free_models, preset="paper")
+    except sysid.InputError as exc:
+        assert "Riccati" in str(exc)
+        B = free_models["tilt"].B
+        assert abs(np.sum(B)) < 1e-3 * np.sum(np.abs(B))  # the free fit has found the zero at z = 1
+        return
     A, *_ = close_forward_loop(paper, *planar_measurement_model(robot))
     assert np.abs(np.linalg.eigvals(A)).max() > 1
     with pytest.raises(RobotFell):

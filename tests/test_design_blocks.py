@@ -187,3 +187,24 @@ def test_tilt_loop_13_is_stable_tracks_and_matches_eqs_9_10():
     assert np.max(np.abs(approx - full) / np.abs(full)) < 0.05
     assert loop.reduction_error >= np.max(np.abs(approx - full) / np.abs(full)) - 1e-12
     assert loop.K.shape == (1, 9)
+
+
+def test_common_factors_are_cancelled_without_changing_the_transfer_functions():
+    """minreal-like: a stable root shared by A, B and C (within tol) is removed; G = B/A and H = C/A
+    change by no more than the root offsets imply; an unstable pole is never removed; a model
+    without common factors comes back unchanged."""
+    from sysid.design.realize import cancel_common_factors
+    from sysid.models.polynomial import PolynomialModel
+
+    P = lambda r: np.real(np.poly(r))  # noqa: E731
+    m = PolynomialModel(A=P([1.03, 0.9, -0.99]), B=np.r_[0, 0, 0, 0.2 * P([0.5, -0.991])], C=P([0.3, -0.993]),
+                        Ts=0.005)
+    r = cancel_common_factors(m)
+    np.testing.assert_allclose(np.sort(np.roots(r.A)), [0.9, 1.03])
+    np.testing.assert_allclose(np.roots(np.trim_zeros(r.B, "f")), [0.5])
+    np.testing.assert_allclose(np.roots(r.C), [0.3])
+    w = np.geomspace(0.5, 0.8 * np.pi / 0.005, 50)
+    g0, g1 = m.freqresp(w)["magnitude"], r.freqresp(w)["magnitude"]
+    assert np.max(np.abs(g1 / g0 - 1)) < 0.02  # the residual of a 1e-3 offset near z = -1
+    unstable = PolynomialModel(A=P([1.03, 0.5]), B=np.r_[0, 0.2 * P([1.031])], C=P([1.0299 * 0 + 0.2]), Ts=0.005)
+    assert cancel_common_factors(unstable) is unstable

@@ -43,8 +43,8 @@ import numpy as np
 
 from ..errors import InputError, check_choice
 from .frequency import bandwidth
-from .realize import realize, realize_process
-from .reduce import balanced_reduction
+from .realize import cancel_common_factors, realize, realize_process
+from .reduce import balanced_reduction, hankel_singular_values
 from .riccati import kalman_current
 from .servo import INTEGRATE, lqg_servo
 from .tilt import design_tilt_loop
@@ -330,9 +330,28 @@ def _thetadot_plant(models, tilt, o):
     if abs(Dm[0, 0]) > 0:
         raise InputError("the u -> theta_dot model must have a lag or a delay (no direct feedthrough)")
     sv = tilt.servo
-    A, B, C = _series(sv.A_cl, sv.G_cl, sv.C_w, sv.D_w, Am, Bm, Cm)
-    J = np.vstack((np.zeros((sv.A_cl.shape[0], 1)), Bm)) * np.sqrt(o.kf_thetadot_qw)
+    Ai, Bi, Ci, Di = _minimal_part(sv.A_cl, sv.G_cl, sv.C_w, sv.D_w, models["tilt"].Ts)
+    A, B, C = _series(Ai, Bi, Ci, Di, Am, Bm, Cm)
+    J = np.vstack((np.zeros((Ai.shape[0], 1)), Bm)) * np.sqrt(o.kf_thetadot_qw)
     return A, B, C, J
+
+
+def _minimal_part(A, B, C, D, Ts, *, rtol=1e-7):
+    """The stable loop ``(A, B, C, D)`` without its numerically uncontrollable or unobservable states.
+
+    A mode of the identified tilt model that its zeros nearly cancel (a slow pole beside the
+    double zero near z = 1 of a balancing robot) stays in the closed inner loop, nearly
+    uncontrollable and unobservable; next to the unit circle it makes the outer loop's Riccati
+    equation fail.  States whose Hankel singular value is below ``rtol`` times the largest are
+    removed by balanced truncation with matched DC gain; the loop is returned unchanged when there
+    are none.
+    """
+    hsv = hankel_singular_values(A, B, C)
+    keep = int(np.sum(hsv > rtol * hsv[0]))
+    if keep == A.shape[0]:
+        return A, B, C, D
+    red = balanced_reduction(A, B, C, D, keep, Ts=Ts, method="matchdc")
+    return red.A, red.B, red.C, red.D
 
 
 def _check_models(models, o):
@@ -401,6 +420,8 @@ def design_cascade(models, *, preset="derived", options=None, levels=None, u_lim
     from .presets import PRESETS, derived_options
 
     check_choice("preset", preset, PRESETS)
+    # idle common factors of an identified model leave nearly uncontrollable modes (minreal)
+    models = {k: cancel_common_factors(m) if k in ("tilt", "wheel") else m for k, m in models.items()}
     how = loops = None
     if options is not None:
         o, preset = options, "custom"

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Realization", "realize", "realize_process"]
+__all__ = ["Realization", "realize", "realize_process", "cancel_common_factors"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +55,85 @@ def _well_conditioned(A, B, C, J):
     _, (scale, _) = linalg.matrix_balance(A1, permute=False, separate=True)
     A2 = (A1 * scale) / scale[:, None]
     return A2, B1 / scale[:, None], C1 * scale, J1 / scale[:, None]
+
+
+def _deflate(p, root):
+    """``p`` (powers of q^-1) divided by ``(1 - root q^-1)`` (with the conjugate factor for a complex root).
+
+    The (small) remainder of the division is dropped: the root was only near one of ``p``.
+    """
+    f = np.array([1.0, -root.real]) if abs(root.imag) < 1e-12 else np.array([1.0, -2 * root.real, abs(root) ** 2])
+    return np.polydiv(p, f)[0]
+
+
+def _matching_root(p, pole, tol):
+    """The root of ``p`` of the same kind (real, or complex in the same half plane) within ``tol`` of ``pole``."""
+    if len(p) < 2:
+        return None
+    roots = np.roots(p)
+    if abs(pole.imag) < 1e-12:
+        roots = roots[np.abs(roots.imag) < 1e-12]
+    else:
+        roots = roots[np.sign(roots.imag) == np.sign(pole.imag)]
+    if not len(roots):
+        return None
+    r = roots[np.argmin(np.abs(roots - pole))]
+    return r if abs(r - pole) < tol else None
+
+
+def cancel_common_factors(model, *, tol=5e-3):
+    """The model without the stable factors that cancel from every transfer function it holds.
+
+    A prediction-error fit on data from a plant of lower order than its structure may spend a
+    degree of freedom on a factor common to ``A``, ``B`` and ``C`` (ARMAX), to ``B`` and ``F`` or
+    to ``C`` and ``D`` (BJ): it cancels in ``G`` and ``H`` alike but leaves a nearly
+    uncontrollable and unobservable mode that makes the design's Riccati equations ill posed
+    (MATLAB users remove it with ``minreal``).  A root is common when a root of the same kind
+    (real, or a complex pair) of every other polynomial lies within ``tol`` of it; unstable
+    poles are never removed, and an exact factor ``(1 - q^-1)`` of ``B`` (the tilt model's held
+    zero) is kept exactly.  The parameter covariance does not apply to the reduced polynomials
+    and is dropped.
+
+    Returns
+    -------
+    PolynomialModel
+        ``model`` itself when nothing cancels.
+    """
+    from dataclasses import replace
+
+    A, B, C, D, F = (np.asarray(getattr(model, k), float) for k in "ABCDF")
+    nk = int(np.argmax(np.abs(B) > 0)) if np.any(B) else 0
+    Bp, held = B[nk:], 0
+    while len(Bp) > 1 and abs(np.sum(Bp)) <= 1e-9 * np.sum(np.abs(Bp)):
+        Bp, held = np.polydiv(Bp, [1.0, -1.0])[0], held + 1
+    polys = {"A": A, "B": Bp, "C": C, "D": D, "F": F}
+    groups = [("A", ("B", "C")), ("F", ("B",)), ("D", ("C",))]
+    removed, changed = 0, True
+    while changed:
+        changed = False
+        for den, nums in groups:
+            if len(polys[den]) < 2:
+                continue
+            for pole in np.roots(polys[den]):
+                if abs(pole) >= 1.0 or (pole.imag < -1e-12):  # a complex pair is handled at its upper root
+                    continue
+                matches = {n: _matching_root(polys[n], pole, tol) for n in nums}
+                if any(r is None for r in matches.values()):
+                    continue
+                polys[den] = _deflate(polys[den], pole)
+                for n, r in matches.items():
+                    polys[n] = _deflate(polys[n], r)
+                removed, changed = removed + 1, True
+                break
+            if changed:
+                break
+    if not removed:
+        return model
+    Bp = polys["B"]
+    for _ in range(held):
+        Bp = np.convolve(Bp, [1.0, -1.0])
+    return replace(model, A=polys["A"], B=np.r_[np.zeros(nk), Bp], C=polys["C"], D=polys["D"], F=polys["F"],
+                   cov=None, parameter_names=())
 
 
 def realize(model, *, unit_noise=True, balanced=True):

@@ -129,13 +129,13 @@ class Evaluation:
         return float(self.eps @ self.eps)
 
 
-def _nuisance_basis(A, B, C, D, F, L, nt, counts, off_y, off_u):
-    """SVD ``(U, s, V' D^-1)`` of the nuisance matrix ``M`` of one segment, in compressed rows.
+def _head_basis(A, B, C, D, F, L, counts, off_y, off_u):
+    """The transient rows of one segment's nuisance matrix ``M`` (shared by all segments with ``L`` of them).
 
     ``M``'s columns are the free responses of the initial states (:func:`_free_responses`)
-    and the responses to unit offsets of the output and the input; its first ``L`` rows are
-    the transients, and when ``nt > 0`` one more row, scaled by ``sqrt(nt)``, stands for the
-    ``nt`` identical rows after them.  The rank is decided on unit-norm columns.
+    and the responses to unit offsets of the output and the input.  Returns the SVD
+    ``(U, s, V')`` of its first ``L`` rows with unit-norm columns, the column norms, and the
+    row ``t`` that every later row equals once the transients have decayed.
     """
     head, tail = [], []
     n_state = sum(counts)
@@ -151,13 +151,35 @@ def _nuisance_basis(A, B, C, D, F, L, nt, counts, off_y, off_u):
         head.append(signal.lfilter(D, CF, signal.lfilter(B, [1.0], ones))[:, None])
         tail.append([D.sum() * B.sum() / CF.sum()])
     M = np.hstack(head)
-    if nt:  # rows beyond the horizon: the transients have decayed, every row is `tail`
-        M = np.vstack((M, np.sqrt(nt) * np.concatenate(tail)[None, :]))
     colnorm = np.sqrt(np.sum(M**2, axis=0))
     colnorm[colnorm == 0] = 1.0
-    U_, sv, Vt = np.linalg.svd(M / colnorm, full_matrices=False)
-    keep = sv > sv[0] * 1e-10 if sv[0] > 0 else np.zeros(len(sv), bool)
-    return U_[:, keep], sv[keep], Vt[keep] / colnorm  # V' D^-1: back to M's columns
+    U, sv, Vt = np.linalg.svd(M / colnorm, full_matrices=False)
+    keep = sv > sv[0] * 1e-12 if sv[0] > 0 else np.zeros(len(sv), bool)
+    return U[:, keep], sv[keep], Vt[keep], colnorm, np.concatenate(tail) / colnorm
+
+
+def _nuisance_basis(head, nt):
+    """SVD ``(U, s, V' D^-1)`` of one segment's nuisance matrix ``M`` in compressed rows.
+
+    The first rows are the transients (``head``, :func:`_head_basis`); when ``nt > 0`` one
+    more row, scaled by ``sqrt(nt)``, stands for the ``nt`` identical rows after them.  From the
+    head's SVD ``H = U_H S_H V_H'`` the compressed matrix is ``diag(U_H, 1) K`` with the small
+    ``K = [S_H V_H'; sqrt(nt) t']``, so only ``K`` is decomposed per segment.  The rank is
+    decided on unit-norm columns (singular values above 1e-10 of the largest).
+    """
+    U_H, s_H, Vt_H, colnorm, t = head
+    if nt and np.any(t):
+        K = np.vstack((s_H[:, None] * Vt_H, np.sqrt(nt) * t[None, :]))
+        U_K, sv, Vt = np.linalg.svd(K, full_matrices=False)
+        keep = sv > sv[0] * 1e-10
+        U_K, sv, Vt = U_K[:, keep], sv[keep], Vt[keep]
+        U = np.vstack((U_H @ U_K[:-1], U_K[-1:]))
+    else:
+        keep = s_H > s_H[0] * 1e-10
+        U, sv, Vt = U_H[:, keep], s_H[keep], Vt_H[keep]
+        if nt:
+            U = np.vstack((U, np.zeros((1, U.shape[1]))))
+    return U, sv, Vt / colnorm  # V' D^-1: back to M's columns
 
 
 def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None, offsets=(False, False)):
@@ -213,7 +235,7 @@ def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None,
     nbf, na_s, ndc = _filter_states(A, B, C, D, F)
     counts = _state_counts(A, B, C, D, F) if estimate_ic else (0, 0, 0)
     n_state = sum(counts)
-    cache = {}
+    heads, cache = {}, {}
     for y, u in segments:
         n = len(y)
         w = signal.lfilter(B, F, u)
@@ -223,9 +245,11 @@ def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None,
         if nuisance:
             L = min(n, horizon)
             nt = n - L
+            if L not in heads:
+                heads[L] = _head_basis(A, B, C, D, F, L, counts, off_y, off_u)
             key = (L, nt if (off_y or off_u) else min(nt, 1))  # M depends on the segment only through these
             if key not in cache:
-                cache[key] = _nuisance_basis(A, B, C, D, F, L, nt, counts, off_y, off_u)
+                cache[key] = _nuisance_basis(heads[L], nt)
             U_, sv, Vt = cache[key]
             e_c = eps[:L] if not nt else np.r_[eps[:L], eps[L:].sum() / np.sqrt(nt)]
             x = -(Vt.T @ ((U_.T @ e_c) / sv))
@@ -477,6 +501,7 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
     if not free.any() or max_iter == 0:
         return SearchResult(theta, ev, 0, "no free parameters" if not free.any() else "max_iter = 0", history)
     radius = None
+    at_boundary = 0
     while it < max_iter:
         scale = np.sqrt(np.sum(ev.J**2, axis=0))
         scale[scale == 0] = 1.0
@@ -509,7 +534,9 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
             model_drop = float(np.sum(c**2) - np.sum((c - sv * coef) ** 2))  # |qe|^2 - |Rj d + qe|^2
             cand = theta.copy()
             cand[free] += d / scale
+            raw = cand.copy()
             cand = project(cand)
+            projected = not np.allclose(cand, raw, rtol=0.0, atol=1e-12)
             try:
                 with np.errstate(all="ignore"):
                     ev_new = fun(cand, jacobian=False)
@@ -528,6 +555,14 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
         theta = cand
         ev = fun(theta, jacobian=True)
         history.append(ev.V)
+        # on the stability boundary the projection undoes the outward part of every step, and the
+        # search would crawl: three projected steps in a row that each gain less than the statistical
+        # limit end it there
+        at_boundary = at_boundary + 1 if projected and rel < limit else 0
+        if at_boundary >= 3:
+            termination = (f"converged on the stability boundary: the last projected steps lowered the loss by "
+                           f"{rel:.2g} (relative), below {limit:.2g}")
+            break
         if ratio < 0.25:
             radius = 0.25 * d_norm
         elif ratio > 0.75:
@@ -539,6 +574,9 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
             termination = f"relative loss decrease {rel:.2g} below tolerance {tol:g}"
             break
     return SearchResult(theta, ev, it, termination, history)
+
+
+RESTART_ITERATIONS = 20  # iteration budget of a search restarted without a cancellation
 
 
 def _drop_roots(p, roots, idx, *, monic):
@@ -607,8 +645,8 @@ def poly_search(spec, theta0, segments, *, max_iter, tol, initial, free=None, di
     def fun(theta, jacobian=True):
         return evaluate(spec, theta, segments, jacobian=jacobian, initial=initial, free=free, offsets=offsets)
 
-    def search(th0):
-        return levenberg_marquardt(fun, th0, max_iter=max_iter, tol=tol, free=free, display=display,
+    def search(th0, limit=max_iter):
+        return levenberg_marquardt(fun, th0, max_iter=limit, tol=tol, free=free, display=display,
                                    project=lambda th: stabilize(spec, th))
 
     best = search(theta0)
@@ -623,9 +661,9 @@ def poly_search(spec, theta0, segments, *, max_iter, tol, initial, free=None, di
         improved = False
         for th in candidates[: max_restarts - tried]:
             tried += 1
-            r = search(th)
+            r = search(th, min(max_iter, RESTART_ITERATIONS))  # a restart that does not converge soon is dropped
             iterations += r.iterations
-            if r.evaluation.V < best.evaluation.V and not r.termination.startswith("no further"):
+            if r.evaluation.V < best.evaluation.V and r.termination.startswith("converged"):
                 best, improved = r, True
                 history += r.history
                 break
