@@ -344,6 +344,12 @@ class UncertaintyOptions:
         or on each segment of a single log; only data sets with at least ``min_refit_samples``
         used samples are refitted.
     min_refit_samples : int
+    structure : bool
+        Add the structural part: a model error model fitted to each model's residuals on its
+        estimation data (:func:`sysid.uncertainty.model_error_model`).  False: the parameter
+        spread alone, as before.
+    error_criterion : {"bic", "aic"}
+        Order selection of the model error model.
     """
 
     order: int = 2
@@ -354,11 +360,19 @@ class UncertaintyOptions:
     seed: int = 0
     refits: bool = True
     min_refit_samples: int = 2000
+    structure: bool = True
+    error_criterion: str = "bic"
+
+    def __post_init__(self):
+        from .errors import check_choice
+
+        check_choice("error_criterion", self.error_criterion, ("bic", "aic"))
 
     def to_dict(self):
         return dict(order=self.order, domain=self.domain, kind=self.kind, confidence=self.confidence,
                     n_samples=self.n_samples, seed=self.seed, refits=self.refits,
-                    min_refit_samples=self.min_refit_samples)
+                    min_refit_samples=self.min_refit_samples, structure=self.structure,
+                    error_criterion=self.error_criterion)
 
 
 def _refit_units(dataset, ins, outp, kind, files, min_samples):
@@ -374,32 +388,53 @@ def _refit_units(dataset, ins, outp, kind, files, min_samples):
 def model_weights(ident, dataset, *, options=None):
     """Uncertainty weights of every identified model.
 
+    Each weight covers the parameter spread (sampled parameters, refits) plus, with
+    ``options.structure``, the structural error that a model error model finds in the model's
+    residuals on its estimation data (the same logs, signals and detrending as the fit).  A model
+    whose residuals cannot be modelled (an unstable predictor, too few samples) keeps the
+    variance part and says why in ``weight.structure["skipped"]``.
+
     Returns
     -------
     dict
         ``key -> (UncertaintyWeight, errors, n_refits)`` with keys ``tilt``, ``wheel``, ``motor``,
         ``theta1_u1``, ``theta2_u2``, ``psi_theta1``, ``psi_theta2``.
     """
-    from .uncertainty import uncertainty
+    from dataclasses import replace
+
+    from .uncertainty import model_error_model, uncertainty
 
     o = options or UncertaintyOptions()
+    detrend = ident.options.detrend
     out = {}
     for f in ident.fitted:
         ins, outp, kind = _SIGNALS[f.key]
         refits = []
         if o.refits:
             for data in _refit_units(dataset, ins, outp, kind, f.files, o.min_refit_samples):
-                if ident.options.detrend != "none":
-                    data = data.detrend(ident.options.detrend)
+                if detrend != "none":
+                    data = data.detrend(detrend)
                 try:
                     refits.append(f.refit(data))
                 except InputError:
                     continue  # a log too poor to fit alone does not enter the spread
+        mem, skipped = None, None
+        if o.structure:
+            data = dataset.select(inputs=ins, outputs=outp, experiment=kind)
+            if detrend != "none":
+                data = data.detrend(detrend)
+            try:
+                mem = model_error_model(f.result, data, criterion=o.error_criterion)
+            except InputError as exc:  # the variance part stands alone; the reason is reported
+                skipped = str(exc)
         inputs = [0, 1] if f.key == "psi" else [0]
         for i in inputs:
             key = {"psi": ("psi_theta1", "psi_theta2")[i]}.get(f.key, f.key)
-            w, errs = uncertainty(f.result, refits=refits, order=o.order, domain=o.domain, kind=o.kind,
-                                  confidence=o.confidence, n_samples=o.n_samples, seed=o.seed, input=i)
+            w, errs = uncertainty(f.result, refits=refits, model_error=mem, order=o.order, domain=o.domain,
+                                  kind=o.kind, confidence=o.confidence, n_samples=o.n_samples, seed=o.seed,
+                                  input=i)
+            if skipped is not None:
+                w = replace(w, structure={"skipped": skipped})
             out[key] = (w, errs, len(refits))
     return out
 

@@ -10,6 +10,9 @@ __all__ = ["plot_uncertainty"]
 def plot_uncertainty(weight, errors, *, title="", ax=None, max_lines=60):
     """Relative (or additive) model errors, their envelope and |W| over frequency.
 
+    With a structural part (a weight from estimation data) the plot shows the variance part,
+    the model error model's estimate and bound, their sum (the covered envelope) and |W|.
+
     Parameters
     ----------
     weight : UncertaintyWeight
@@ -36,8 +39,19 @@ def plot_uncertainty(weight, errors, *, title="", ax=None, max_lines=60):
     w = weight.frequencies
     step = max(1, len(errors) // max_lines)
     for i, e in enumerate(errors[::step]):
-        ax.loglog(w, np.maximum(e, 1e-12), color="0.75", lw=0.6, label="model errors" if i == 0 else None)
-    ax.loglog(w, weight.envelope, color="C0", lw=1.8, label=f"envelope ({weight.confidence:g} quantile)")
+        ax.loglog(w, np.maximum(e, 1e-12), color="0.75", lw=0.6,
+                  label="sampled / refitted models" if i == 0 else None)
+    structure = getattr(weight, "structure_envelope", None)
+    if structure is None:
+        ax.loglog(w, weight.envelope, color="C0", lw=1.8, label=f"envelope ({weight.confidence:g} quantile)")
+    else:
+        ax.loglog(w, weight.variance_envelope, color="C0", lw=1.2,
+                  label=f"variance part ({weight.confidence:g} quantile)")
+        ax.loglog(w, np.maximum(weight.model_error, 1e-12), color="C2", lw=0.9, ls=":",
+                  label="model error model |G_err|")
+        ax.loglog(w, np.maximum(structure, 1e-12), color="C2", lw=1.2, ls="-.",
+                  label=f"structural part (|G_err| + {weight.confidence:g} bound)")
+        ax.loglog(w, weight.envelope, color="k", lw=1.8, label="envelope = variance + structure")
     ax.loglog(w, weight.magnitude(w), color="C3", lw=1.8, ls="--",
               label=f"|W| ({weight.domain}, order {weight.order})")
     ax.set_xlabel("frequency [rad/s]")
