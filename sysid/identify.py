@@ -54,9 +54,14 @@ class IdentifyOptions:
         Input delay of the ``u -> theta_dot`` motor model, seconds (default: estimated on whole
         samples up to 50 ms).
     detrend : {"constant", "linear", "none"}
-        What is removed from every signal of every segment before fitting
-        (default: the mean; gyro biases and drift offsets are not dynamics).
+        What is removed from every signal of every segment before fitting.  Default ``"none"``:
+        the fits estimate a constant offset per segment jointly with the model instead
+        (``pem.offsets="estimate"``; gyro biases and operating points are not dynamics), which
+        costs no accuracy, whereas a short closed-loop segment's mean is partly response
+        (``"constant"``, MATLAB's ``detrend(data, 0)``, is kept for those who want it).
+        Fit % and the signal levels are computed on each segment's deviations from its mean.
     pem : PEMOptions
+        Search options (default ``PEMOptions(offsets="estimate")``).
     """
 
     armax: tuple = (7, 7, 7, 3)
@@ -64,8 +69,8 @@ class IdentifyOptions:
     yaw_delay: object = 0.0
     tilt_zero_at_one: bool = True
     motor_delay: object = "estimate"
-    detrend: str = "constant"
-    pem: PEMOptions = field(default_factory=PEMOptions)
+    detrend: str = "none"
+    pem: PEMOptions = field(default_factory=lambda: PEMOptions(offsets="estimate"))
 
     def __post_init__(self):
         from .errors import check_choice
@@ -78,7 +83,7 @@ class IdentifyOptions:
         return {"armax": list(self.armax), "bj": list(self.bj), "yaw_delay": self.yaw_delay,
                 "tilt_zero_at_one": self.tilt_zero_at_one, "motor_delay": self.motor_delay, "detrend": self.detrend,
                 "max_iter": self.pem.max_iter, "tol": self.pem.tol, "initial": self.pem.initial,
-                "focus": self.pem.focus}
+                "focus": self.pem.focus, "offsets": self.pem.offsets}
 
 
 @dataclass(frozen=True)
@@ -196,13 +201,11 @@ def identify(dataset, *, options=None):
         return tuple(lg.path for lg in dataset.logs if lg.experiment == kind and any(s.used for s in lg.segments))
 
     def run(key, label, kind, fit, data):
-        if o.detrend != "none":
-            data = data.detrend(o.detrend)
         try:
-            result = fit(data)
+            result = fit(data if o.detrend == "none" else data.detrend(o.detrend))
         except InputError as exc:
             raise type(exc)(f"{label} model from {', '.join(files(kind))}: {exc}") from None
-        f1, fs, verdict = _validate(result, data)
+        f1, fs, verdict = _validate(result, deviations(data, o.detrend))
         fitted.append(FittedModel(key, label, result, f1, fs, verdict, files(kind), fit))
 
     if "balance" in kinds:
@@ -233,14 +236,18 @@ def identify(dataset, *, options=None):
     return Identification(dataset.Ts, tuple(fitted), tuple(skipped), o, levels)
 
 
-def signal_levels(dataset, *, detrend="constant"):
+def deviations(data, detrend):
+    """``data`` as fit % and signal levels see it: each segment's deviations from its mean (or from
+    its linear trend with ``detrend="linear"``), whatever the fits removed or estimated."""
+    return data.detrend("linear" if detrend == "linear" else "constant")
+
+
+def signal_levels(dataset, *, detrend="none"):
     """Standard deviations of ``u`` (duty), ``phi_dot`` and ``theta_dot`` (rad/s) over the balance logs.
 
-    Each segment is detrended as for identification; the deviation pools every segment.
+    Deviations of each segment from its mean (:func:`deviations`); the deviation pools every segment.
     """
-    d = dataset.select(inputs="u", outputs=["phi_dot", "theta_dot"], experiment="balance")
-    if detrend != "none":
-        d = d.detrend(detrend)
+    d = deviations(dataset.select(inputs="u", outputs=["phi_dot", "theta_dot"], experiment="balance"), detrend)
     u = np.concatenate([a[:, 0] for a in d.inputs])
     y = np.vstack(d.outputs)
     return {"u": float(np.std(u)), "phi_dot": float(np.std(y[:, 0])), "theta_dot": float(np.std(y[:, 1]))}
@@ -299,7 +306,7 @@ _SIGNALS = {"tilt": ("u", "phi_dot", "balance"), "wheel": ("phi_dot", "theta_dot
             "psi": (["theta1_dot", "theta2_dot"], "psi_dot", "yaw")}
 
 
-def validate_models(models, dataset, *, detrend="constant"):
+def validate_models(models, dataset, *, detrend="none"):
     """Fit % (1-step and simulation) and residual verdicts of saved models on (new) logs.
 
     Returns
@@ -314,9 +321,7 @@ def validate_models(models, dataset, *, detrend="constant"):
         if kind not in kinds:
             rows.append({"model": key, "skipped": f"no {kind} logs"})
             continue
-        data = dataset.select(inputs=ins, outputs=out, experiment=kind)
-        if detrend != "none":
-            data = data.detrend(detrend)
+        data = deviations(dataset.select(inputs=ins, outputs=out, experiment=kind), detrend)
         f1 = compare(model, data, horizon=1).fit
         try:
             fs = compare(model, data, horizon=np.inf).fit
