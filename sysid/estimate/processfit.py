@@ -371,12 +371,7 @@ def _screen(stack, Ts, candidates, *, initial, offsets):
             X[i] = (1.0 - ae)[:, None] * S[i][pos[2 * i]]
             if two[i]:
                 X[i] += (ae - a)[:, None] * S[i][pos[2 * i + 1]]
-        cols = []
-        if initial == "estimate":
-            cols.append(_decay(stack.t, -Ts / T))
-        if offsets == "estimate":
-            cols.append(np.ones(stack.n_fit))
-        proj = _Projector(stack, cols)
+        proj = _nuisance_projector(stack, Ts, T, initial=initial, offsets=offsets)
         yt = proj.apply(y[None, :])[0]
         Xc = X.transpose(1, 0, 2)  # (nc, nu, n)
         b = Xc @ yt  # (nc, nu): X' yt = Xt' yt
@@ -386,6 +381,16 @@ def _screen(stack, Ts, candidates, *, initial, offsets):
             G -= np.einsum("pics,pjcs->cij", C, C)
         loss[:, k] = yt @ yt - _quadratic(G, b)
     return T_grid, loss
+
+
+def _nuisance_projector(stack, Ts, T, *, initial, offsets):
+    """The projector onto the complement of one time constant's nuisance columns (initial state, offset)."""
+    cols = []
+    if initial == "estimate":
+        cols.append(_decay(stack.t, -Ts / T))
+    if offsets == "estimate":
+        cols.append(np.ones(stack.n_fit))
+    return _Projector(stack, cols)
 
 
 def _screen_lags(stack, Ts, lags, T_grid, *, initial, offsets):
@@ -415,12 +420,7 @@ def _screen_lags(stack, Ts, lags, T_grid, *, initial, offsets):
         a = np.exp(-Ts / T)
         w = 1.0 - a
         S = stack.filtered(stack.U, a)
-        cols = []
-        if initial == "estimate":
-            cols.append(_decay(stack.t, -Ts / T))
-        if offsets == "estimate":
-            cols.append(np.ones(stack.n_fit))
-        proj = _Projector(stack, cols)
+        proj = _nuisance_projector(stack, Ts, T, initial=initial, offsets=offsets)
         yt = proj.apply(stack.y[None, :])[0]
         Yp[stack.pos] = yt
         b = w * np.array([[S[i, : n_pad - lag] @ Yp[lag:] for i in range(nu)] for lag in lags])  # (nc, nu)

@@ -220,6 +220,15 @@ def _noise_for_snr(A, B, C, D, F, controller, r_amplitude, r_band, snr, seed):
     return float(np.std(y_r) / (snr * np.std(y_e)))
 
 
+def _experiment(rng, A, B, C, D, F, rho_range, noise_std):
+    """The random closed-loop experiment of a draw: LQG controller, PRBS amplitude and band, noise level."""
+    controller = _stabilising_lqg(A, B, F, rho=_uniform(rng, *rho_range))
+    amp, band, snr = _uniform(rng, 0.5, 2.0), (0.0, _uniform(rng, 0.2, 1.0)), _uniform(rng, 2.0, 10.0)
+    lam = (_noise_for_snr(A, B, C, D, F, controller, amp, band, snr, int(rng.integers(2**31)))
+           if noise_std is None else float(noise_std))
+    return controller, amp, band, lam
+
+
 def random_tilt_plant(seed, *, Ts=0.005, noise_std=None):
     """A random ``u -> phi_dot`` plant of a balancing robot (ARMAX(7, 7, 7, 3) truth).
 
@@ -253,10 +262,7 @@ def random_tilt_plant(seed, *, Ts=0.005, noise_std=None):
     B = np.r_[np.zeros(3), np.convolve(quotient, [1.0, -1.0])]
     C = _noise_roots(rng, 7, r_max=0.95)
     one = np.array([1.0])
-    controller = _stabilising_lqg(A, B, one, rho=_uniform(rng, 0.3, 3.0))
-    amp, band, snr = _uniform(rng, 0.5, 2.0), (0.0, _uniform(rng, 0.2, 1.0)), _uniform(rng, 2.0, 10.0)
-    lam = (_noise_for_snr(A, B, C, one, one, controller, amp, band, snr, int(rng.integers(2**31)))
-           if noise_std is None else float(noise_std))
+    controller, amp, band, lam = _experiment(rng, A, B, C, one, one, (0.3, 3.0), noise_std)
     truth = Truth(A, B, C, one, one, lam**2, Ts)
     return PlantDraw(truth=truth, structure="armax", orders=dict(na=7, nb=len(B) - 3, nc=7, nd=0, nf=0, nk=3),
                      controller=controller, r_amplitude=amp, r_band=band, seed=int(seed),
@@ -291,10 +297,7 @@ def random_wheel_plant(seed, *, Ts=0.005, noise_std=None):
     C = np.real(np.poly([_uniform(rng, 0.4, 0.8), rc * np.exp(1j * angc), rc * np.exp(-1j * angc)]))
     D = np.real(np.poly([_uniform(rng, 0.965, 0.985), _uniform(rng, 0.3, 0.9), _uniform(rng, 0.3, 0.9)]))
     one = np.array([1.0])
-    controller = _stabilising_lqg(one, B, F, rho=_uniform(rng, 1.0, 20.0))
-    amp, band, snr = _uniform(rng, 0.5, 2.0), (0.0, _uniform(rng, 0.2, 1.0)), _uniform(rng, 2.0, 10.0)
-    lam = (_noise_for_snr(one, B, C, D, F, controller, amp, band, snr, int(rng.integers(2**31)))
-           if noise_std is None else float(noise_std))
+    controller, amp, band, lam = _experiment(rng, one, B, C, D, F, (1.0, 20.0), noise_std)
     truth = Truth(one, B, C, D, F, lam**2, Ts)
     return PlantDraw(truth=truth, structure="bj", orders=dict(na=0, nb=3, nc=3, nd=3, nf=7, nk=1),
                      controller=controller, r_amplitude=amp, r_band=band, seed=int(seed),
