@@ -270,7 +270,7 @@ def build_parser():
                         "voltage for logs in volts)")
     p.add_argument("--out", default="sysid-out", metavar="DIR", help="output folder (default sysid-out)")
     p.set_defaults(func=_cmd_design)
-    p = sub.add_parser("validate", help="fit % and residual tests of saved models on (new) logs")
+    p = sub.add_parser("validate", help="fit %% and residual tests of saved models on (new) logs")
     p.add_argument("models", help="models.json written by identify")
     _add_ingest_args(p)
     p.add_argument("--out", metavar="DIR", help="also write DIR/validation.json")

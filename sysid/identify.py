@@ -112,6 +112,7 @@ class Identification:
 
     def table(self):
         head = ("model", "structure", "signals", "N", "fit 1-step %", "fit sim %", "iter", "residuals")
+        unconverged = []
         rows = []
         for f in self.fitted:
             r = f.result
@@ -125,13 +126,20 @@ class Identification:
                 struct = "K/(Tp+1)"
                 sig = f"{', '.join(r.model.input_names)} -> {r.model.output_name}"
             sim = "unstable" if f.fit_sim is None else f"{f.fit_sim:.1f}"
-            rows.append((f.label, struct, sig, str(r.n_samples), f"{f.fit_1step:.1f}", sim, str(r.iterations),
-                         f.verdict))
+            done = r.termination.startswith("converged")
+            if not done:
+                unconverged.append(f"  {f.label}: the search did not converge ({r.termination}); the model is "
+                                   "where it stopped")
+            rows.append((f.label, struct, sig, str(r.n_samples), f"{f.fit_1step:.1f}", sim,
+                         str(r.iterations) + ("" if done else "*"), f.verdict))
         if not rows:
             return "no models fitted"
         widths = [max(len(x[i]) for x in [head, *rows]) for i in range(len(head))]
         fmt = "  ".join(f"{{:<{w}}}" for w in widths)
         lines = [fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [fmt.format(*r) for r in rows]
+        lines.append("  iter: iterations of the search, restarts from models without a near pole-zero "
+                     "cancellation included" + ("; * not converged:" if unconverged else ""))
+        lines += unconverged
         for f in self.fitted:
             r = f.result
             if hasattr(r, "K"):
@@ -169,9 +177,13 @@ class Identification:
 
 
 def _validate(result, data):
+    """Fit % (1-step, simulation) and the residual verdict, all on the same data (``data``)."""
     c = compare(result.model, data, horizon=1)
     r = resid(result.model, data)
-    sim = getattr(result, "fit_simulation", getattr(result, "fit_percent", None))
+    try:
+        sim = float(np.mean(compare(result.model, data, horizon=np.inf).fits))
+    except InputError:  # an unstable model is not simulated
+        sim = None
     return float(np.mean(c.fits)), sim, r.verdict
 
 

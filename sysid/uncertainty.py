@@ -73,6 +73,18 @@ def nominal_response(result, omega, *, input=0):
     return _process_response(m.K[input], m.T[input], m.delay[input], m.Ts, z1)
 
 
+def _gaussian_draws(rng, mean, cov, n):
+    """``n`` draws of N(mean, cov) through the symmetric eigendecomposition of ``cov``.
+
+    A covariance that rounding has left slightly indefinite (a direction with no information,
+    a parameter at a bound) has its negative eigenvalues taken as zero, silently and exactly as
+    ``method="svd"`` would sample it, but without numpy's warning.
+    """
+    cov = 0.5 * (np.asarray(cov, float) + np.asarray(cov, float).T)
+    w, V = np.linalg.eigh(cov)
+    return mean + (rng.standard_normal((n, len(w))) * np.sqrt(np.clip(w, 0.0, None))) @ V.T
+
+
 def sampled_responses(result, omega, *, n_samples=200, seed=0, input=0):
     """Frequency responses of models drawn from the estimate's asymptotic Gaussian.
 
@@ -97,13 +109,13 @@ def sampled_responses(result, omega, *, n_samples=200, seed=0, input=0):
     z1 = np.exp(-1j * omega * m.Ts)
     if hasattr(result, "spec"):
         theta = m.parameters
-        draws = rng.multivariate_normal(theta, m.cov, size=n_samples, method="svd")
+        draws = _gaussian_draws(rng, theta, m.cov, n_samples)
         return np.array([_poly_response(result.spec, th, z1) for th in draws])
     mean = np.array([m.K[input], m.T[input]])
     cov = m.cov[2 * input : 2 * input + 2, 2 * input : 2 * input + 2]
     out = []
     while len(out) < n_samples:
-        K, T = rng.multivariate_normal(mean, cov, method="svd")
+        K, T = _gaussian_draws(rng, mean, cov, 1)[0]
         if T > 0:  # a time constant is positive: draws beyond are rejected
             out.append(_process_response(K, T, m.delay[input], m.Ts, z1))
     return np.array(out)
