@@ -20,7 +20,7 @@ on its estimation data (one-step fit, residual tests).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -97,7 +97,7 @@ class FittedModel:
     fit_sim: float | None
     verdict: str
     files: tuple
-    refit: object = None  # the fitting function, for refits on single logs
+    refit: object = None  # the fitting function for refits on single logs (warm-started from ``result``)
 
 
 @dataclass(frozen=True)
@@ -218,16 +218,25 @@ def identify(dataset, *, options=None):
         except InputError as exc:
             raise type(exc)(f"{label} model from {', '.join(files(kind))}: {exc}") from None
         f1, fs, verdict = _validate(result, deviations(data, o.detrend))
-        fitted.append(FittedModel(key, label, result, f1, fs, verdict, files(kind), fit))
+        refit = fit
+        if hasattr(result, "start_parameters"):  # refits on single logs start from this estimate
+            start = result.start_parameters()
+
+            def refit(d, start=start):
+                return fit(d, theta0=start, options=replace(o.pem, restarts=0))
+        fitted.append(FittedModel(key, label, result, f1, fs, verdict, files(kind), refit))
 
     if "balance" in kinds:
         na, nb, nc, nk = o.armax
         factor = (1.0, -1.0) if o.tilt_zero_at_one else None
         run("tilt", "tilt", "balance",
-            lambda d: armax(d, na=na, nb=nb, nc=nc, nk=nk, b_factor=factor, options=o.pem),
+            lambda d, theta0=None, options=o.pem: armax(d, na=na, nb=nb, nc=nc, nk=nk, b_factor=factor,
+                                                        options=options, theta0=theta0),
             dataset.select(inputs="u", outputs="phi_dot", experiment="balance"))
         bnb, bnc, bnd, bnf, bnk = o.bj
-        run("wheel", "wheel", "balance", lambda d: bj(d, nb=bnb, nc=bnc, nd=bnd, nf=bnf, nk=bnk, options=o.pem),
+        run("wheel", "wheel", "balance",
+            lambda d, theta0=None, options=o.pem: bj(d, nb=bnb, nc=bnc, nd=bnd, nf=bnf, nk=bnk, options=options,
+                                                     theta0=theta0),
             dataset.select(inputs="phi_dot", outputs="theta_dot", experiment="balance"))
         run("motor", "motor", "balance", lambda d: process_model(d, delay=o.motor_delay, options=o.pem),
             dataset.select(inputs="u", outputs="theta_dot", experiment="balance"))
@@ -417,7 +426,6 @@ def model_weights(ident, dataset, *, options=None):
         ``key -> (UncertaintyWeight, errors, n_refits)`` with keys ``tilt``, ``wheel``, ``motor``,
         ``theta1_u1``, ``theta2_u2``, ``psi_theta1``, ``psi_theta2``.
     """
-    from dataclasses import replace
 
     from .uncertainty import model_error_model, uncertainty
 

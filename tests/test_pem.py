@@ -284,3 +284,20 @@ def test_offsets_estimated_with_the_model_cost_no_accuracy_unlike_segment_means(
             assert normalised_error(sysid.armax(biased, na=7, nb=7, nc=7, nk=3), ARMAX_TRUTH) > 1e3
     assert np.mean(joint) < bound
     assert np.mean(means) > bound
+
+
+def test_a_refit_started_at_an_estimate_stays_there():
+    """Invariant of the warm start: ``start_parameters`` is the estimate in the search's own
+    coordinates (B' = B / b_factor with a held factor), so a fit started there on the same data
+    takes no step and returns the same model."""
+    from sysid.sim.plants import random_tilt_plant
+
+    data, _ = random_tilt_plant(1).simulate(seconds=30.0)  # a tilt plant with its zero at z = 1
+    r = sysid.armax(data, na=7, nb=7, nc=7, nk=3, b_factor=(1.0, -1.0))
+    assert r.termination.startswith("converged: a Gauss-Newton step")
+    again = sysid.armax(data, na=7, nb=7, nc=7, nk=3, b_factor=(1.0, -1.0), theta0=r.start_parameters(),
+                        options=sysid.PEMOptions(restarts=0))
+    assert again.iterations == 0
+    np.testing.assert_allclose(again.parameters, r.parameters, rtol=0, atol=1e-12 * np.abs(r.parameters).max())
+    with pytest.raises(OptionError, match="restarts"):
+        sysid.PEMOptions(restarts=-1)

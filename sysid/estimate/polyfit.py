@@ -133,6 +133,22 @@ class PEMResult:
     parameters = property(lambda self: self.model.parameters)
     noise_variance = property(lambda self: self.model.noise_variance)
 
+    def start_parameters(self):
+        """The estimate as a starting vector for :func:`pem` with the same orders (and held factor).
+
+        With a held factor of ``B`` the search runs on the other factor ``B'``; this returns
+        ``B' = B / b_factor`` in its place, so that a refit on other data can start here (a warm
+        start, as MATLAB's ``pem(data, sys)``).
+        """
+        A, B, C, D, F = (np.asarray(getattr(self.model, k), float) for k in "ABCDF")
+        nk = self.spec.nk
+        factor = np.asarray(self.b_factor, float)
+        Bw = B[nk: nk + self.spec.nb]
+        if len(factor) > 1:
+            Bw = np.polydiv(Bw[::-1], factor[::-1])[0][::-1]
+        search = replace(self.spec, nb=len(Bw), b_factor=(1.0,))
+        return search.pack(A, np.r_[np.zeros(nk), Bw], C, D, F)
+
     @property
     def condition_number(self):
         s = self.singular_values
@@ -268,7 +284,8 @@ def pem(data, spec, *, options=None, theta0=None):
             search = _search_simulation_focus(search_spec, fitted, theta0, options)
         else:
             search = engine.poly_search(search_spec, theta0, fitted, max_iter=options.max_iter, tol=options.tol,
-                                        initial=options.initial, display=options.display, offsets=offsets)
+                                        initial=options.initial, display=options.display, offsets=offsets,
+                                        max_restarts=options.restarts)
         theta = search.theta
         ev = engine.evaluate(search_spec, theta, fitted, initial=options.initial, offsets=offsets)
         N = len(ev.eps)
@@ -329,7 +346,8 @@ _SEARCH_DOC = """
     Keyword options (or ``options=PEMOptions(...)``, which then wins): ``max_iter``,
     ``tol``, ``initial`` ("zero" | "estimate"), ``focus`` ("prediction" | "simulation"),
     ``display`` (callable), ``offsets`` ("none" | "estimate": constant offsets per segment
-    estimated with the model); see :class:`~sysid.estimate.spec.PEMOptions`.
+    estimated with the model); see :class:`~sysid.estimate.spec.PEMOptions`.  ``theta0``:
+    starting parameters (e.g. ``PEMResult.start_parameters()`` of an earlier fit).
     Returns a :class:`PEMResult`.
 """
 
@@ -347,27 +365,27 @@ def _spec(structure, *, nb, b_factor, **orders):
 
 
 def arx(data, *, na, nb, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
-        focus="prediction", display=None, offsets="none"):
+        focus="prediction", display=None, offsets="none", theta0=None):
     return pem(data, _spec("arx", na=na, nb=nb, nk=nk, b_factor=b_factor),
-               options=_opts(options, max_iter, tol, initial, focus, display, offsets))
+               options=_opts(options, max_iter, tol, initial, focus, display, offsets), theta0=theta0)
 
 
 def armax(data, *, na, nb, nc, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
-          focus="prediction", display=None, offsets="none"):
+          focus="prediction", display=None, offsets="none", theta0=None):
     return pem(data, _spec("armax", na=na, nb=nb, nc=nc, nk=nk, b_factor=b_factor),
-               options=_opts(options, max_iter, tol, initial, focus, display, offsets))
+               options=_opts(options, max_iter, tol, initial, focus, display, offsets), theta0=theta0)
 
 
 def oe(data, *, nb, nf, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
-       focus="prediction", display=None, offsets="none"):
+       focus="prediction", display=None, offsets="none", theta0=None):
     return pem(data, _spec("oe", nb=nb, nf=nf, nk=nk, b_factor=b_factor),
-               options=_opts(options, max_iter, tol, initial, focus, display, offsets))
+               options=_opts(options, max_iter, tol, initial, focus, display, offsets), theta0=theta0)
 
 
 def bj(data, *, nb, nc, nd, nf, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
-       focus="prediction", display=None, offsets="none"):
+       focus="prediction", display=None, offsets="none", theta0=None):
     return pem(data, _spec("bj", nb=nb, nc=nc, nd=nd, nf=nf, nk=nk, b_factor=b_factor),
-               options=_opts(options, max_iter, tol, initial, focus, display, offsets))
+               options=_opts(options, max_iter, tol, initial, focus, display, offsets), theta0=theta0)
 
 
 arx.__doc__ = "ARX model ``A y = B u + e`` (least-squares start, then the PEM search).\n" + _SEARCH_DOC

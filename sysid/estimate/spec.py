@@ -151,6 +151,10 @@ class PEMOptions:
         subtracting each segment's sample mean (``IOData.detrend``), this costs no accuracy
         on short closed-loop segments of an unstable plant, whose means are partly response.
         ``"none"`` (default, as MATLAB's estimators): the data are taken as they are.
+    restarts : int
+        At most this many restarts of the search from the converged model without a near
+        pole-zero cancellation (default 2; 0 for a warm-started refit, whose start is already
+        a good minimum).
     """
 
     max_iter: int = 50
@@ -159,11 +163,14 @@ class PEMOptions:
     focus: str = "prediction"
     display: Callable | None = None
     offsets: str = "none"
+    restarts: int = 2
 
     def __post_init__(self):
         check_choice("initial", self.initial, INITIAL)
         check_choice("focus", self.focus, FOCUS)
         check_choice("offsets", self.offsets, OFFSETS)
+        if isinstance(self.restarts, bool) or not (isinstance(self.restarts, int) and self.restarts >= 0):
+            raise OptionError(f"restarts must be a non-negative integer, got {self.restarts!r}")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 0):
             raise OptionError(f"max_iter must be a non-negative integer, got {self.max_iter!r}")
         if self.tol is not None and not (isinstance(self.tol, (int, float)) and self.tol >= 0):
