@@ -454,7 +454,7 @@ def _damping_for_radius(sv, c, radius):
     return float(np.exp(brentq(excess, lo, hi, xtol=1e-3)))
 
 
-def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, project=None):
+def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, project=None, on_boundary=None):
     """Minimise the sum of squared residuals ``fun(theta).eps`` over the free parameters.
 
     Levenberg-Marquardt as a trust-region method (Moré's, as in MINPACK) in the
@@ -486,6 +486,10 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
         Receives a progress line per iteration.
     project : callable, optional
         ``project(theta) -> theta`` applied after every step (stability).
+    on_boundary : callable, optional
+        ``on_boundary(theta) -> bool``: the point lies on the boundary of the feasible set.
+        Three steps in a row there each gaining less than ten times the stopping limit, or
+        changed by ``project`` and gaining less than the limit, end the search on the boundary.
 
     Returns
     -------
@@ -556,12 +560,13 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
         ev = fun(theta, jacobian=True)
         history.append(ev.V)
         # on the stability boundary the projection undoes the outward part of every step, and the
-        # search would crawl: three projected steps in a row that each gain less than the statistical
-        # limit end it there
-        at_boundary = at_boundary + 1 if projected and rel < limit else 0
+        # search would crawl: three steps in a row there that each gain less than ten times the
+        # statistical limit (a step worth under 0.3 standard deviations) end it
+        edge = on_boundary is not None and on_boundary(theta)
+        at_boundary = at_boundary + 1 if (edge and rel < 10 * limit) or (projected and rel < limit) else 0
         if at_boundary >= 3:
-            termination = (f"converged on the stability boundary: the last projected steps lowered the loss by "
-                           f"{rel:.2g} (relative), below {limit:.2g}")
+            termination = (f"converged on the stability boundary: the last steps lowered the loss by "
+                           f"{rel:.2g} (relative) each, too little to matter (limit {limit:.2g})")
             break
         if ratio < 0.25:
             radius = 0.25 * d_norm
@@ -645,9 +650,16 @@ def poly_search(spec, theta0, segments, *, max_iter, tol, initial, free=None, di
     def fun(theta, jacobian=True):
         return evaluate(spec, theta, segments, jacobian=jacobian, initial=initial, free=free, offsets=offsets)
 
+    def on_boundary(th):
+        """A pole of the plant or the noise model (F, D) on the unit circle: an integrating
+        plant or noise fitted by a structure that requires them stable.  (A root of C there is
+        left to the ordinary rule: the tilt models of the simulated robots pass through it.)"""
+        _, _, _, D, F = spec.unpack(th)
+        return any(len(p) > 1 and np.abs(np.roots(p)).max() > 0.999 for p in (D, F))
+
     def search(th0, limit=max_iter):
         return levenberg_marquardt(fun, th0, max_iter=limit, tol=tol, free=free, display=display,
-                                   project=lambda th: stabilize(spec, th))
+                                   project=lambda th: stabilize(spec, th), on_boundary=on_boundary)
 
     best = search(theta0)
     if free is not None and not np.all(free):
