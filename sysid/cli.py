@@ -14,7 +14,7 @@ import numpy as np
 from . import __version__
 from .errors import InputError
 from .io import ReadOptions, read_logs
-from .io.output import write_results
+from .io.output import check_out_dir, write_results
 
 __all__ = ["main", "identify_main"]
 
@@ -38,6 +38,8 @@ def _ingest(args):
 
 
 def _cmd_inspect(args, out):
+    if args.out:
+        check_out_dir(args.out)
     dataset = _ingest(args)
     print(dataset.report.table(), file=out)
     if args.out:
@@ -69,6 +71,7 @@ def _delay(text):
 def _cmd_identify(args, out):
     from .identify import IdentifyOptions, identify
 
+    check_out_dir(args.out)
     dataset = _ingest(args)
     print(dataset.report.table(), file=out)
     files = {"ingest.json": dataset.report.to_dict()}
@@ -151,6 +154,7 @@ def _design_into(models, levels, args, files, out):
 def _cmd_design(args, out):
     from .identify import load_models, load_signal_levels
 
+    check_out_dir(args.out, mode="update")
     models = load_models(args.models)
     if "tilt" not in models:
         raise InputError(f"{args.models}: no tilt model (it comes from balance logs): no design")
@@ -158,7 +162,7 @@ def _cmd_design(args, out):
     _design_into(models, load_signal_levels(args.models), args, files, out)
     if not files:
         return 1
-    for path in write_results(args.out, files):
+    for path in write_results(args.out, files, mode="update"):
         print(f"wrote {path}", file=out)
     return 0
 
@@ -166,6 +170,8 @@ def _cmd_design(args, out):
 def _cmd_validate(args, out):
     from .identify import load_models, validate_models
 
+    if args.out:
+        check_out_dir(args.out, mode="update")
     models = load_models(args.models)
     dataset = _ingest(args)
     print(dataset.report.table(), file=out)
@@ -179,7 +185,8 @@ def _cmd_validate(args, out):
         sim = "unstable" if r["fit_simulation"] is None else f"{r['fit_simulation']:.1f}"
         print(f"{r['model']:<10} {r['N']:>7} {r['fit_1step']:>13.1f} {sim:>10}  {r['residuals']}", file=out)
     if args.out:
-        for path in write_results(args.out, {"validation.json": {"models": str(args.models), "rows": rows}}):
+        for path in write_results(args.out, {"validation.json": {"models": str(args.models), "rows": rows}},
+                                  mode="update"):
             print(f"wrote {path}", file=out)
     return 0
 
@@ -227,13 +234,14 @@ def _cmd_simulate(args, out):
     from .sim import SAMPLE_FAULTS, ExperimentConfig, simulate
     from .sim.link import NO_FAULTS
 
+    check_out_dir(args.out, mode="update")
     config = ExperimentConfig(
         experiment=args.experiment, seconds=args.seconds, robot=args.robot, excitation=args.excitation,
         amplitude=args.amplitude, band=tuple(args.band), link=SAMPLE_FAULTS if args.faults else NO_FAULTS,
     )
     result = simulate(config, seed=args.seed)
     name = f"{args.robot}_{args.experiment}_seed{args.seed}.csv"
-    path = write_results(args.out, {name: result.text()})[0]
+    path = write_results(args.out, {name: result.text()}, mode="update")[0]
     t = result.truth
     print(
         f"wrote {path}: {len(result.t)} samples ({args.seconds:g} s) of a {args.experiment} experiment on "
@@ -302,8 +310,8 @@ def _run(parser, argv, out=None):
         sys.stderr.close()
         return 1
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 1
+        print("interrupted: nothing written", file=sys.stderr)
+        return 130
     except Exception as exc:  # a failure of the computation itself
         print(f"error: {type(exc).__name__}: {exc} (computation failed; please report with the logs)",
               file=sys.stderr)

@@ -61,3 +61,34 @@ def test_console_script_has_no_traceback(tmp_path):
     res = subprocess.run([sys.executable, "-m", "sysid.cli", "inspect", str(bad)], capture_output=True, text=True)
     assert res.returncode == 2
     assert "Traceback" not in res.stderr and "empty" in res.stderr
+
+
+def test_unusable_out_is_a_usage_error_before_any_work(tmp_path, faulty_log, capsys, monkeypatch):
+    import sysid.cli as cli
+
+    def no_work(args):  # the logs must not even be read
+        raise AssertionError("ingest ran before --out was checked")
+
+    monkeypatch.setattr(cli, "_ingest", no_work)
+    a_file = tmp_path / "taken"
+    a_file.write_text("x")
+    user = tmp_path / "mine"
+    user.mkdir()
+    (user / "notes.txt").write_text("keep me")
+    for out in (a_file, user):
+        assert identify_main([str(faulty_log), "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith(f"error: --out {out}") and "Traceback" not in err
+    assert a_file.read_text() == "x" and [p.name for p in user.iterdir()] == ["notes.txt"]
+
+
+def test_ctrl_c_ends_with_one_line_and_exit_130(tmp_path, faulty_log, capsys, monkeypatch):
+    import sysid.cli as cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_ingest", interrupted)
+    assert main(["inspect", str(faulty_log), "--out", str(tmp_path / "o")]) == 130
+    err = capsys.readouterr().err
+    assert err == "interrupted: nothing written\n" and not (tmp_path / "o").exists()

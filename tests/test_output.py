@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.io import loadmat
 
-from sysid.io.output import to_matlab, write_results
+from sysid import InputError
+from sysid.io.output import MARKER, check_out_dir, to_matlab, write_results
 
 
 def test_mat_file_round_trips_a_json_document(tmp_path):
@@ -31,3 +32,35 @@ def test_nothing_is_written_when_one_file_cannot_be_serialised(tmp_path):
     with pytest.raises(ValueError):
         write_results(tmp_path / "o", {"a.json": {"x": 1.0}, "b.json": {"x": float("nan")}})
     assert not (tmp_path / "o").exists()
+
+
+def test_a_result_folder_is_replaced_as_a_whole_and_stale_files_go(tmp_path):
+    out = tmp_path / "res"
+    write_results(out, {"models.json": {"a": 1}, "figures/x.png": "png", "controller.json": {"c": 1}})
+    assert (out / MARKER).exists() and (out / "figures" / "x.png").exists()
+    write_results(out, {"models.json": {"a": 2}})
+    assert sorted(p.name for p in out.iterdir()) == sorted([MARKER, "models.json"])  # no stale file survives
+    assert json.loads((out / "models.json").read_text()) == {"a": 2}
+    assert [p.name for p in tmp_path.iterdir()] == ["res"]  # no temporary sibling is left
+
+
+def test_a_failed_write_leaves_the_previous_folder_exactly_as_it_was(tmp_path):
+    out = tmp_path / "res"
+    write_results(out, {"models.json": {"a": 1}})
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    with pytest.raises(InputError, match="both a file and a folder"):
+        write_results(out, {"figures": "text", "figures/x.png": "png", "models.json": {"a": 2}})
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert [p.name for p in tmp_path.iterdir()] == ["res"]
+
+
+def test_a_folder_of_other_files_is_refused_and_update_mode_keeps_them(tmp_path):
+    mine = tmp_path / "logs"
+    mine.mkdir()
+    (mine / "run1.csv").write_text("seq,t\n")
+    with pytest.raises(InputError, match="not sysid results"):
+        write_results(mine, {"models.json": {}})
+    with pytest.raises(InputError, match="is a file"):
+        check_out_dir(mine / "run1.csv")
+    write_results(mine, {"run2.csv": "seq,t\n"}, mode="update")  # simulate adds a log beside the others
+    assert sorted(p.name for p in mine.iterdir()) == ["run1.csv", "run2.csv"]

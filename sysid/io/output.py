@@ -1,16 +1,33 @@
-"""Writing result files: JSON, all or nothing."""
+"""Writing result files: JSON, all or nothing.
+
+A result folder (``identify``, ``inspect``) is written as a whole: every file goes into a
+temporary sibling folder, which is moved into place at the end; a folder that holds an earlier
+run's results (it has the marker file ``.sysid-results``) is replaced as a whole, so no stale
+file of that run survives, and a folder holding anything else is refused.  A failed or
+interrupted run leaves the previous folder exactly as it was.  Commands that add files to a
+folder (``design``, ``validate``, ``simulate``) stage every file first and then move each into
+place atomically, leaving the folder's other files alone.
+"""
 
 from __future__ import annotations
 
 import io
 import json
 import os
+import shutil
+import signal
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_results", "to_jsonable", "to_matlab"]
+from ..errors import InputError
+
+__all__ = ["write_results", "check_out_dir", "to_jsonable", "to_matlab", "MARKER", "MODES"]
+
+MARKER = ".sysid-results"
+MODES = ("replace", "update")
 
 
 def to_jsonable(obj):
@@ -64,24 +81,43 @@ def _field(name):
     return out if out[:1].isalpha() else f"x{out}"
 
 
-def write_results(out_dir, files):
-    """Write every file of ``files`` into ``out_dir``, or none of them.
+def check_out_dir(out_dir, *, mode="replace"):
+    """Refuse an output folder that cannot take the results, before any work is done.
 
-    Parameters
-    ----------
-    out_dir : str or Path
-        Created if needed (only once everything is serialised).
-    files : dict of str -> dict, str or matplotlib Figure
-        File name (may contain a sub-folder) -> JSON-able object (written as JSON, or as a
-        MATLAB file when the name ends in ``.mat``, see :func:`to_matlab`), text, or a figure
-        (written as PNG).
-
-    Returns
-    -------
-    list of Path
-        The written files.
+    Raises
+    ------
+    InputError
+        ``out_dir`` is a file; or, with ``mode="replace"``, a non-empty folder that is not a
+        sysid result folder (no ``.sysid-results`` marker); or its parent cannot be written.
     """
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out {out_dir}: is a file, expected a folder for the results")
+    if mode == "replace" and out_dir.is_dir() and any(out_dir.iterdir()) and not (out_dir / MARKER).exists():
+        raise InputError(f"--out {out_dir}: the folder holds files that are not sysid results; choose a new or "
+                         "empty folder (a result folder of an earlier run is replaced as a whole)")
+    parent = out_dir.parent if not out_dir.exists() else out_dir
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    target = parent if mode == "update" or not out_dir.exists() else out_dir.parent
+    if not os.access(target, os.W_OK | os.X_OK):
+        raise InputError(f"--out {out_dir}: cannot write in {target}")
+
+
+@contextmanager
+def _no_interrupt():
+    """Defer SIGINT while the result folder is swapped (two renames), where possible."""
+    if hasattr(signal, "pthread_sigmask"):
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+    else:  # pragma: no cover - platforms without signal masks
+        yield
+
+
+def _serialise(files):
     payload = {}
     for name, content in files.items():
         if isinstance(content, str):
@@ -99,18 +135,76 @@ def write_results(out_dir, files):
             payload[name] = buf.getvalue()
         else:
             payload[name] = (json.dumps(to_jsonable(content), indent=2, allow_nan=False) + "\n").encode("utf-8")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
+    return payload
+
+
+def _write_tree(root, payload):
     for name, data in payload.items():
-        target = out_dir / name
+        target = root / name
+        if target.parent.exists() and not target.parent.is_dir():
+            raise InputError(f"cannot write {name}: {target.parent.name} is both a file and a folder of the results")
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as fh:
+        with open(target, "wb") as fh:
             fh.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-        written.append(target)
-    return written
+        os.chmod(target, 0o644)
+
+
+def write_results(out_dir, files, *, mode="replace"):
+    """Write every file of ``files`` into ``out_dir``, or none of them.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The folder (created if needed, only once everything is serialised and written).
+    files : dict of str -> dict, str or matplotlib Figure
+        File name (may contain a sub-folder) -> JSON-able object (written as JSON, or as a
+        MATLAB file when the name ends in ``.mat``, see :func:`to_matlab`), text, or a figure
+        (written as PNG).
+    mode : {"replace", "update"}
+        ``"replace"`` (a result folder): the folder ends up holding exactly these files (and the
+        marker); an earlier result folder is replaced as a whole, another non-empty folder is
+        refused (:func:`check_out_dir`).  ``"update"``: these files are added to (or replace
+        their namesakes in) the folder; its other files stay.
+
+    Returns
+    -------
+    list of Path
+        The written files (their final paths).
+    """
+    from ..errors import check_choice
+
+    check_choice("mode", mode, MODES)
+    out_dir = Path(out_dir)
+    check_out_dir(out_dir, mode=mode)
+    payload = _serialise(files)
+    parent = out_dir.absolute().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out_dir.name}.", suffix=".tmp"))
+    try:
+        _write_tree(staging, payload)
+        if mode == "replace":
+            (staging / MARKER).write_text(json.dumps({"files": sorted(payload)}, indent=2) + "\n", encoding="utf-8")
+            os.chmod(staging, 0o755)
+            old = None
+            with _no_interrupt():
+                if out_dir.exists():
+                    old = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out_dir.name}.", suffix=".old"))
+                    os.rmdir(old)
+                    os.rename(out_dir, old)
+                os.rename(staging, out_dir)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+        else:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            with _no_interrupt():
+                for name in payload:
+                    target = out_dir / name
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                    os.replace(staging / name, target)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging, ignore_errors=True)
+    return [out_dir / name for name in payload]
 
 
 def _close(fig):
