@@ -92,3 +92,14 @@ def test_ctrl_c_ends_with_one_line_and_exit_130(tmp_path, faulty_log, capsys, mo
     assert main(["inspect", str(faulty_log), "--out", str(tmp_path / "o")]) == 130
     err = capsys.readouterr().err
     assert err == "interrupted: nothing written\n" and not (tmp_path / "o").exists()
+
+
+def test_the_same_log_given_twice_is_refused(tmp_path, faulty_log, capsys):
+    """Read twice it would double N and shrink every standard error by sqrt(2): exit 2, the file named."""
+    import os
+
+    os.symlink(faulty_log, tmp_path / "alias.csv")
+    for second in (str(faulty_log), str(tmp_path / "alias.csv")):
+        assert main(["inspect", str(faulty_log), second]) == 2
+        err = capsys.readouterr().err
+        assert "given twice" in err and err.count("\n") == 1

@@ -25,6 +25,7 @@ Link faults are handled in three stages, each of which counts what it does:
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -380,6 +381,12 @@ def read_logs(paths, *, schema=None, options=None):
     paths = list(paths)
     if not paths:
         raise InputError("no log files given")
+    seen = {}
+    for p in paths:  # the same file twice would count its samples twice (and shrink every std by sqrt 2)
+        key = os.path.realpath(p)
+        if key in seen:
+            raise InputError(f"{p}: given twice (also as {seen[key]}); each log may be read once")
+        seen[key] = p
     options = options or ReadOptions()
     if isinstance(schema, (str, Path)):
         schema = load_schema(schema)
