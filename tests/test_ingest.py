@@ -200,3 +200,17 @@ def test_required_column_error_names_line_and_column(tmp_path):
     with pytest.raises(LogFormatError) as ei:
         read_log(p)
     assert ei.value.line == 3 and ei.value.column == "phi_dot"
+
+
+@pytest.mark.parametrize("move", ["early", "late"])
+def test_reordering_counts_the_packets_out_of_place_not_the_rows_they_pass(tmp_path, move):
+    """One packet moved 100 rows (ahead of its time or behind it) is one packet out of place:
+    the count is the rows less the longest run in order; the data are put back exactly."""
+    lines = [row(k, k) for k in range(400)]
+    moved = lines.pop(250)
+    lines.insert(150 if move == "early" else 350, moved)
+    lg = read_log(make_log(tmp_path / "r.csv", lines), options=ReadOptions(min_segment_s=0.1))
+    assert lg.report.reordered == 1 and lg.report.missing_samples == 0 and lg.report.kept == 400
+    ref = read_log(make_log(tmp_path / "s.csv", [row(k, k) for k in range(400)]), options=ReadOptions(min_segment_s=0.1))
+    for name in ("u1", "theta1_dot", "phi_dot"):
+        np.testing.assert_array_equal(lg.segments[0].signals[name], ref.segments[0].signals[name])

@@ -25,6 +25,7 @@ Link faults are handled in three stages, each of which counts what it does:
 
 from __future__ import annotations
 
+import bisect
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -83,13 +84,12 @@ def _order(keys, values, lines, *, unwrap):
     """Place rows by packet counter (``unwrap=True``) or time stamp.
 
     Returns the sorted keys, their rows, the duplicate count, the line
-    numbers of conflicting copies and the number of reordered rows.
+    numbers of conflicting copies and the number of packets out of place.
     """
     half = SEQ_MODULUS // 2
     seen = {}
     dup = 0
     conflicts = []
-    reordered = 0
     ref = None
     for i, k in enumerate(keys):
         if unwrap:
@@ -107,13 +107,26 @@ def _order(keys, values, lines, *, unwrap):
             else:
                 conflicts.append(int(lines[i]))
             continue
-        if ref is not None and key < ref:
-            reordered += 1
         seen[key] = i
         ref = key if ref is None else max(ref, key)
     order = sorted(seen)
     rows = np.fromiter((seen[k] for k in order), dtype=np.int64, count=len(order))
+    reordered = _out_of_place(list(seen))
     return np.asarray(order), rows, dup, conflicts, reordered
+
+
+def _out_of_place(arrival):
+    """The number of packets that arrived out of place: how many must be moved to sort the
+    arrival order, i.e. the count less the longest increasing subsequence (one packet that
+    arrives 100 rows early is one packet out of place, not 100)."""
+    tails = []
+    for k in arrival:
+        j = bisect.bisect_left(tails, k)
+        if j == len(tails):
+            tails.append(k)
+        else:
+            tails[j] = k
+    return len(arrival) - len(tails)
 
 
 def _gap_index(steps, options):
