@@ -214,3 +214,28 @@ def test_reordering_counts_the_packets_out_of_place_not_the_rows_they_pass(tmp_p
     ref = read_log(make_log(tmp_path / "s.csv", [row(k, k) for k in range(400)]), options=ReadOptions(min_segment_s=0.1))
     for name in ("u1", "theta1_dot", "phi_dot"):
         np.testing.assert_array_equal(lg.segments[0].signals[name], ref.segments[0].signals[name])
+
+
+@pytest.mark.parametrize("odd", ["\x0b", "\x0c", "\x1c", "\x1e", "\x85", "\u2028", "\u2029", "\r"])
+def test_characters_that_are_not_line_breaks_make_one_corrupt_line(tmp_path, odd):
+    """Only \\n and \\r\\n end a line: any other break character inside a data line makes that one
+    line corrupt, and every later line number is the one an editor shows."""
+    lines = [row(k, k) for k in range(300)]
+    lines[100] = lines[100][:12] + odd + lines[100][12:]
+    path = make_log(tmp_path / "b.csv", lines)
+    lg = read_log(path, options=ReadOptions(min_segment_s=0.1))
+    corrupt = lg.report.corrupt_lines
+    header_line = 3  # two metadata lines, then the header
+    assert [c.line for c in corrupt] == [header_line + 101] and "stray bytes" in corrupt[0].reason
+    assert lg.report.rows == 300 and lg.report.kept == 299 and lg.report.missing_samples == 1
+    crlf = tmp_path / "crlf.csv"
+    crlf.write_bytes(path.read_bytes().replace(b"\n", b"\r\n"))
+    assert [c.line for c in read_log(crlf, options=ReadOptions(min_segment_s=0.1)).report.corrupt_lines] == \
+        [header_line + 101]
+
+
+def test_a_file_that_ends_its_lines_with_cr_throughout_is_read(tmp_path):
+    path = make_log(tmp_path / "mac.csv", [row(k, k) for k in range(300)])
+    path.write_bytes(path.read_bytes().replace(b"\n", b"\r"))
+    lg = read_log(path, options=ReadOptions(min_segment_s=0.1))
+    assert lg.report.kept == 300 and not lg.report.corrupt_lines

@@ -22,7 +22,7 @@ __all__ = ["CorruptLine", "ParsedTable", "parse_csv"]
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\-\[\]/ ]*$")
 _META = re.compile(r"^#\s*([^:]+?)\s*:\s*(.*?)\s*$")
 # characters allowed in a numeric data line
-_CLEAN = re.compile(r"^[0-9eE+\-.,\s]*$")
+_CLEAN = re.compile(r"^[0-9eE+\-., \t]*$")  # only space and tab: \s would let \v, \f, \x1c, \x85 ... through
 
 
 @dataclass(frozen=True)
@@ -99,6 +99,20 @@ def _decode(path, raw):
         return raw.decode("latin-1"), "latin-1"
 
 
+def split_lines(text):
+    """The lines of ``text`` as a text editor shows them.
+
+    Only ``\n`` and ``\r\n`` end a line (and ``\r`` in a file that uses it throughout, as old
+    Mac tools write); every other character that ``str.splitlines`` would break at (``\v``,
+    ``\f``, ``\x1c``-``\x1e``, ``\x85``, U+2028, U+2029, a lone ``\r``) stays inside its line,
+    which is then one corrupt line, so that no line is split in two and every later line number
+    stays right.
+    """
+    if "\n" not in text and "\r" in text:
+        return text.split("\r")
+    return [ln[:-1] if ln.endswith("\r") else ln for ln in text.split("\n")]
+
+
 def _to_numbers(lines, ncol):
     """Parse pre-screened lines (digits, signs, dots, exponents; right field count) in one C pass.
 
@@ -146,7 +160,7 @@ def parse_csv(path, *, required=()):
     except OSError as exc:
         raise LogFormatError(path, f"cannot be read ({exc.strerror})") from None
     text, encoding = _decode(path, raw)
-    lines = text.splitlines()
+    lines = split_lines(text)
     if text.startswith("\ufeff"):
         lines[0] = lines[0][1:]
 
