@@ -239,3 +239,21 @@ def test_a_file_that_ends_its_lines_with_cr_throughout_is_read(tmp_path):
     path.write_bytes(path.read_bytes().replace(b"\n", b"\r"))
     lg = read_log(path, options=ReadOptions(min_segment_s=0.1))
     assert lg.report.kept == 300 and not lg.report.corrupt_lines
+
+
+def test_rfc4180_quoted_fields_are_read_as_the_plain_log(tmp_path):
+    """Spreadsheet exports quote every field (header included): the same numbers as unquoted; a
+    quoted field holding a comma is one corrupt line, not two numbers."""
+    from conftest import HEADER
+
+    plain = [row(k, k) for k in range(300)]
+    quoted = [",".join(f'"{f}"' for f in ln.split(",")) for ln in plain]
+    quoted[40] = '"4,0"' + quoted[40][len('"40"'):]  # the counter field with a comma inside its quotes
+    header = ",".join(f'"{c}"' for c in HEADER.split(","))
+    a = read_log(make_log(tmp_path / "q.csv", quoted, header=header), options=ReadOptions(min_segment_s=0.1))
+    b = read_log(make_log(tmp_path / "p.csv", plain), options=ReadOptions(min_segment_s=0.1))
+    assert [c.line for c in a.report.corrupt_lines] == [3 + 41] and a.report.kept == 299
+    keep = np.r_[0:40, 41:300]
+    for name in ("u1", "phi_dot", "psi_dot"):
+        got = np.concatenate([s.signals[name] for s in a.segments])
+        np.testing.assert_array_equal(got, np.concatenate([s.signals[name] for s in b.segments])[keep])

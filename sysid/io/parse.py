@@ -7,6 +7,7 @@ a :class:`CorruptLine` with the reason.
 
 from __future__ import annotations
 
+import csv
 import io
 import re
 from dataclasses import dataclass, field
@@ -99,6 +100,24 @@ def _decode(path, raw):
         return raw.decode("latin-1"), "latin-1"
 
 
+def _fields(line):
+    """The comma-separated fields of one line, RFC 4180 quoting understood."""
+    return next(csv.reader([line], skipinitialspace=True)) if '"' in line else line.split(",")
+
+
+def _unquote(line):
+    """A data line with quoted fields as the plain line it stands for (quotes removed).
+
+    A quoted field that holds a comma stays one field (its comma is not a number), so that line
+    is reported as corrupt, never split into two numbers.
+    """
+    try:
+        fields = _fields(line)
+    except csv.Error:
+        return line  # unbalanced quotes: the raw line is reported as corrupt
+    return ",".join(f.strip().replace(",", ";") for f in fields)
+
+
 def split_lines(text):
     """The lines of ``text`` as a text editor shows them.
 
@@ -179,7 +198,7 @@ def parse_csv(path, *, required=()):
         break
     if header_idx is None:
         raise LogFormatError(path, "no header row (only metadata or blank lines)")
-    columns = tuple(c.strip() for c in lines[header_idx].split(","))
+    columns = tuple(c.strip() for c in _fields(lines[header_idx]))
     bad = [c for c in columns if not _NAME.match(c)]
     if bad:
         raise LogFormatError(
@@ -212,6 +231,8 @@ def parse_csv(path, *, required=()):
         if not line.strip():
             corrupt.append(CorruptLine(lineno, "empty line"))
             continue
+        if '"' in line:  # RFC 4180 quoted fields, as spreadsheet exports write them
+            line = _unquote(line)
         if not _CLEAN.match(line):
             if line.lstrip().startswith("#"):
                 corrupt.append(CorruptLine(lineno, "comment line inside the data"))
