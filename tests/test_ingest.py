@@ -257,3 +257,21 @@ def test_rfc4180_quoted_fields_are_read_as_the_plain_log(tmp_path):
     for name in ("u1", "phi_dot", "psi_dot"):
         got = np.concatenate([s.signals[name] for s in a.segments])
         np.testing.assert_array_equal(got, np.concatenate([s.signals[name] for s in b.segments])[keep])
+
+
+def test_a_bad_byte_in_a_utf8_file_costs_its_line_only(tmp_path):
+    """BOM + UTF-8 metadata + one byte that is not UTF-8 in one data line: that line is corrupt,
+    the metadata keep their characters; a file with no UTF-8 beyond ASCII is still Latin-1."""
+    path = make_log(tmp_path / "u.csv", [row(k, k) for k in range(300)], extra_meta=[("operator", "José")])
+    raw = path.read_bytes()
+    lines = raw.split(b"\n")
+    lines[3 + 50] = lines[3 + 50][:5] + b"\xe9" + lines[3 + 50][5:]  # data line 54 (3 metadata, header)
+    path.write_bytes(b"\xef\xbb\xbf" + b"\n".join(lines))
+    lg = read_log(path, options=ReadOptions(min_segment_s=0.1))
+    assert [c.line for c in lg.report.corrupt_lines] == [4 + 50]
+    assert "0xe9" in lg.report.corrupt_lines[0].reason and lg.report.kept == 299
+    assert lg.metadata["operator"] == "José"
+    latin = make_log(tmp_path / "l.csv", [row(k, k) for k in range(300)], extra_meta=[("operator", "José")],
+                     encoding="latin-1")
+    lg = read_log(latin, options=ReadOptions(min_segment_s=0.1))
+    assert lg.metadata["operator"] == "José" and not lg.report.corrupt_lines

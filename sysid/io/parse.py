@@ -97,7 +97,22 @@ def _decode(path, raw):
     try:
         return raw.decode("utf-8"), "utf-8"
     except UnicodeDecodeError:
-        return raw.decode("latin-1"), "latin-1"
+        pass
+    # mostly UTF-8 (a byte-order mark, or other lines with valid multi-byte characters) but a few
+    # bad bytes: decode per byte with surrogates, so the UTF-8 metadata stay intact and only the
+    # lines holding a bad byte become corrupt; a file with no valid UTF-8 beyond ASCII is Latin-1
+    valid_utf8 = False
+    for ln in raw.split(b"\n"):
+        if any(b >= 0x80 for b in ln):
+            try:
+                ln.decode("utf-8")
+                valid_utf8 = True
+                break
+            except UnicodeDecodeError:
+                continue
+    if raw.startswith(b"\xef\xbb\xbf") or valid_utf8:
+        return raw.decode("utf-8", errors="surrogateescape"), "utf-8"
+    return raw.decode("latin-1"), "latin-1"
 
 
 def _fields(line):
@@ -238,7 +253,9 @@ def parse_csv(path, *, required=()):
                 corrupt.append(CorruptLine(lineno, "comment line inside the data"))
                 continue
             stray = next((ch for ch in line if not (ch.isascii() and ch.isprintable())), None)
-            if stray is not None:
+            if stray is not None and 0xDC80 <= ord(stray) < 0xDD00:  # a byte that is not UTF-8
+                reason = f"stray bytes (byte 0x{ord(stray) - 0xDC00:02x}, not UTF-8)"
+            elif stray is not None:
                 reason = f"stray bytes (character {stray!r})"
             elif "nan" in line.lower() or "inf" in line.lower():
                 reason = "non-finite value (NaN or Inf)"
