@@ -22,8 +22,8 @@ __all__ = ["main", "identify_main"]
 def _add_ingest_args(p):
     p.add_argument("logs", nargs="+", help="log files (canonical CSV, or foreign with --schema)")
     p.add_argument("--schema", metavar="FILE", help="TOML schema mapping a foreign log onto the canonical signals")
-    p.add_argument("--Ts", type=float, default=0.005, help="target sampling interval in seconds (default 0.005)")
-    p.add_argument("--min-segment", type=float, default=1.0, metavar="SECONDS",
+    p.add_argument("--Ts", type=_TS, default=0.005, help="target sampling interval in seconds (default 0.005)")
+    p.add_argument("--min-segment", type=_SECONDS, default=1.0, metavar="SECONDS",
                    help="segments shorter than this are reported and not used (default 1.0)")
     p.add_argument("--fill-gaps", choices=("none", "linear"), default="none",
                    help="fill short gaps by linear interpolation (default: none, never interpolate)")
@@ -53,6 +53,26 @@ def _pem_options(args):
 
     return PEMOptions(max_iter=args.max_iter, tol=args.tol, initial=args.initial, focus=args.focus,
                       offsets=args.offsets, display=(lambda msg: print(f"  {msg}", file=sys.stderr)) if args.verbose else None)
+
+
+def _number(*, low, high, low_open=False):
+    """argparse type: a finite number in [low, high] (``low`` excluded with ``low_open``)."""
+    def convert(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        ok = np.isfinite(v) and (v > low if low_open else v >= low) and v <= high
+        if not ok:
+            raise argparse.ArgumentTypeError(
+                f"expected a finite number {'>' if low_open else '>='} {low:g} and <= {high:g}, got {text!r}")
+        return v
+    return convert
+
+
+_SECONDS = _number(low=0.0, high=1e6)
+_POSITIVE = _number(low=0.0, high=1e12, low_open=True)
+_TS = _number(low=1e-6, high=10.0)  # 1 MHz to 0.1 Hz: what a robot's DSP streams
 
 
 def _delay(text):
@@ -219,7 +239,7 @@ def _add_fit_args(p):
     p.add_argument("--no-design", action="store_true", help="skip the controller design")
     p.add_argument("--preset", choices=("derived", "paper"), default="derived",
                    help="weights of the cascade design: derived from the models and logs (default), or the paper's")
-    p.add_argument("--u-limit", type=float, default=50.0, metavar="U",
+    p.add_argument("--u-limit", type=_POSITIVE, default=50.0, metavar="U",
                    help="saturation of u1, u2 in the logs' units (default 50, PWM duty; e.g. the battery "
                         "voltage for logs in volts)")
     p.add_argument("--uncertainty", choices=("multiplicative", "additive"), default="multiplicative",
@@ -273,7 +293,7 @@ def build_parser():
     p.add_argument("models", help="models.json written by identify")
     p.add_argument("--preset", choices=("derived", "paper"), default="derived",
                    help="weights of the cascade design: derived from the models and logs (default), or the paper's")
-    p.add_argument("--u-limit", type=float, default=50.0, metavar="U",
+    p.add_argument("--u-limit", type=_POSITIVE, default=50.0, metavar="U",
                    help="saturation of u1, u2 in the logs' units (default 50, PWM duty; e.g. the battery "
                         "voltage for logs in volts)")
     p.add_argument("--out", default="sysid-out", metavar="DIR", help="output folder (default sysid-out)")
@@ -285,12 +305,12 @@ def build_parser():
     p.set_defaults(func=_cmd_validate)
     p = sub.add_parser("simulate", help="write closed-loop logs of the simulated robot (the digital twin)")
     p.add_argument("--experiment", choices=("balance", "yaw"), default="balance")
-    p.add_argument("--seconds", type=float, default=60.0)
+    p.add_argument("--seconds", type=_POSITIVE, default=60.0)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--robot", choices=("nxtway_gs", "mini_segway"), default="nxtway_gs")
     p.add_argument("--faults", action="store_true", help="Bluetooth link faults as in the sample logs")
     p.add_argument("--excitation", choices=("prbs", "multisine", "none"), default="prbs")
-    p.add_argument("--amplitude", type=float, default=6.0, help="excitation amplitude, duty (default 6)")
+    p.add_argument("--amplitude", type=_number(low=0.0, high=1e6), default=6.0, help="excitation amplitude, duty (default 6)")
     p.add_argument("--band", type=float, nargs=2, default=(0.0, 0.25), metavar=("LOW", "HIGH"),
                    help="excitation band as fractions of Nyquist (default 0 0.25)")
     p.add_argument("--out", default=".", metavar="DIR", help="output folder (default .)")

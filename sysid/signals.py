@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CANONICAL_SIGNALS", "DERIVED_SIGNALS", "DEFAULT_UNITS", "EXPERIMENTS", "derive"]
+__all__ = ["CANONICAL_SIGNALS", "DERIVED_SIGNALS", "DEFAULT_UNITS", "EXPERIMENTS", "TS_RANGE", "derive"]
 
 CANONICAL_SIGNALS = ("u1", "u2", "theta1_dot", "theta2_dot", "phi_dot", "psi_dot")
 DERIVED_SIGNALS = ("u", "theta_dot", "theta")
@@ -53,3 +53,6 @@ def derive(signals, Ts):
     theta_dot = 0.5 * (signals["theta1_dot"] + signals["theta2_dot"])
     theta = np.concatenate(([0.0], Ts * np.cumsum(theta_dot[:-1])))
     return {"u": u, "theta_dot": theta_dot, "theta": theta}
+
+TS_RANGE = (1e-6, 10.0)
+"""Sampling intervals (s) a log or schema may state: 1 MHz to 0.1 Hz (anything else is a typo or a unit error)."""

@@ -103,3 +103,25 @@ def test_the_same_log_given_twice_is_refused(tmp_path, faulty_log, capsys):
         assert main(["inspect", str(faulty_log), second]) == 2
         err = capsys.readouterr().err
         assert "given twice" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("ts", ["inf", "1e-300", "nan", "-0.005", "1e9"])
+def test_a_sampling_interval_out_of_range_is_bad_input(tmp_path, ts, capsys):
+    lines = [row(k, k) for k in range(400)]
+    log = make_log(tmp_path / "t.csv", lines, Ts=ts)
+    assert main(["inspect", str(log)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "metadata Ts must be a sampling interval" in err and str(log) in err
+    with pytest.raises(SystemExit) as exit_:  # argparse's own usage error
+        identify_main([str(make_log(tmp_path / "ok.csv", lines)), "--Ts", ts, "--out", str(tmp_path / "o")])
+    assert exit_.value.code == 2
+    assert "--Ts" in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("flag,value", [("--u-limit", "-3"), ("--u-limit", "inf"), ("--min-segment", "nan"),
+                                        ("--min-segment", "-1")])
+def test_numeric_options_are_checked_before_any_work(tmp_path, faulty_log, capsys, flag, value):
+    with pytest.raises(SystemExit) as exit_:
+        identify_main([str(faulty_log), flag, value, "--out", str(tmp_path / "o")])
+    assert exit_.value.code == 2
+    assert flag in capsys.readouterr().err and not (tmp_path / "o").exists()

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..data import Dataset, LogData, Segment
 from ..errors import InputError, LogFormatError, OptionError, check_choice
-from ..signals import CANONICAL_SIGNALS, DEFAULT_UNITS, EXPERIMENTS, derive
+from ..signals import CANONICAL_SIGNALS, DEFAULT_UNITS, EXPERIMENTS, TS_RANGE, derive
 from .parse import CorruptLine, parse_csv
 from .report import FileReport, IngestReport, SegmentInfo
 from .resample import plan_rate, to_target_rate
@@ -271,8 +271,9 @@ def _read_canonical(path, options):
             Ts_in = float(meta["Ts"])
         except ValueError:
             raise LogFormatError(path, f"metadata Ts must be a number of seconds, got {meta['Ts']!r}") from None
-        if not Ts_in > 0:
-            raise LogFormatError(path, f"metadata Ts must be positive, got {Ts_in}")
+        if not TS_RANGE[0] <= Ts_in <= TS_RANGE[1]:
+            raise LogFormatError(path, f"metadata Ts must be a sampling interval from {TS_RANGE[0]:g} to "
+                                       f"{TS_RANGE[1]:g} s, got {meta['Ts']!r}")
         sampling["source"] = "metadata Ts"
     elif has_t:
         s, t = seq[keep], table.column("t")[keep]
@@ -283,6 +284,9 @@ def _read_canonical(path, options):
         Ts_in = float(np.median(np.diff(t)[ok] / ds[ok]))
         if not Ts_in > 0:
             raise LogFormatError(path, "column 't' does not increase", column="t")
+        if not TS_RANGE[0] <= Ts_in <= TS_RANGE[1]:
+            raise LogFormatError(path, f"column 't' gives a sampling interval of {Ts_in:g} s, outside "
+                                       f"{TS_RANGE[0]:g} to {TS_RANGE[1]:g} s (is it in seconds?)", column="t")
         sampling["source"] = "median of column t"
     else:
         raise LogFormatError(path, "no Ts: give a '# Ts: <seconds>' metadata line or a 't' column")

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import SchemaError
-from ..signals import CANONICAL_SIGNALS, DEFAULT_UNITS, EXPERIMENTS
+from ..signals import CANONICAL_SIGNALS, DEFAULT_UNITS, EXPERIMENTS, TS_RANGE
 
 __all__ = ["SignalMap", "Schema", "load_schema"]
 
@@ -145,8 +145,9 @@ def load_schema(path):
         raise SchemaError(path, "[time] needs exactly one of column = \"...\" or Ts = <seconds>")
     if Ts is not None:
         Ts = _number(path, "[time] Ts", Ts)
-        if Ts <= 0:
-            raise SchemaError(path, f"[time] Ts must be positive, got {Ts}")
+        if not TS_RANGE[0] <= Ts <= TS_RANGE[1]:
+            raise SchemaError(path, f"[time] Ts must be a sampling interval from {TS_RANGE[0]:g} to {TS_RANGE[1]:g} s, "
+                                    f"got {Ts}")
     time_scale = _number(path, "[time] scale", time.get("scale", 1.0))
 
     metadata = {str(k): v for k, v in doc.get("metadata", {}).items()}
