@@ -275,3 +275,29 @@ def test_a_bad_byte_in_a_utf8_file_costs_its_line_only(tmp_path):
                      encoding="latin-1")
     lg = read_log(latin, options=ReadOptions(min_segment_s=0.1))
     assert lg.metadata["operator"] == "José" and not lg.report.corrupt_lines
+
+
+@pytest.mark.parametrize("wrong", [1300, 9000, 40000])
+def test_a_single_corrupted_counter_is_one_corrupt_line(tmp_path, wrong):
+    """One wrong digit in one seq (1000 -> 1300 collides with a real packet, 1000 -> 9000 would
+    invent 5,001 missing samples): that line is corrupt with its reason; nothing is reordered,
+    no real packet is dropped, and only its own sample is missing."""
+    lines = [row(k, k) for k in range(2000)]
+    lines[1000] = row(wrong, 1000)
+    lg = read_log(make_log(tmp_path / "c.csv", lines), options=ReadOptions(min_segment_s=0.1))
+    r = lg.report
+    assert [c.line for c in r.corrupt_lines] == [3 + 1001] and "corrupted counter" in r.corrupt_lines[0].reason
+    assert (r.kept, r.reordered, r.missing_samples, len(r.conflict_lines)) == (1999, 0, 1, 0)
+    check_accounting(r)
+
+
+def test_an_early_packet_next_to_a_lost_one_is_kept_when_its_time_stamp_says_so(tmp_path):
+    """seq k, k + 20, k + 2 (k + 1 lost, k + 20 early): by the counters alone this looks like a
+    corrupted counter; its own time stamp (20 periods on) shows it is a real packet out of place."""
+    lines = [row(k, k) for k in range(400)]
+    early = lines.pop(220)
+    lines.insert(201, early)  # between 200 and 201 ...
+    del lines[202]  # ... and 201 lost: 200, 220, 202
+    lg = read_log(make_log(tmp_path / "e.csv", lines), options=ReadOptions(min_segment_s=0.1))
+    r = lg.report
+    assert not r.corrupt_lines and r.kept == 399 and r.missing_samples == 1 and r.reordered == 1

@@ -80,6 +80,35 @@ class ReadOptions:
             raise OptionError(f"max_fill must be a positive integer, got {self.max_fill!r}")
 
 
+def _lone_counters(seq, *, t=None, far=8):
+    """Rows whose counter disagrees with both neighbours, which agree with each other.
+
+    A row between counters ``k`` and ``k + 2`` whose own counter is more than ``far`` away from
+    both (in the modular sense) holds a corrupted counter (one wrong digit: 1000 -> 1300): the
+    packet ``k + 1`` it stands in place of is missing, and taking its counter at face value would
+    invent a gap, reorder hundreds of packets or drop a real packet as a conflict.  A packet that
+    merely arrived early or late leaves its neighbours consecutive (``k``, ``k + 1``) and is not
+    flagged.  With a time column the row's own time stamp must also put it between its
+    neighbours (an early packet carries its own, later, time).
+    """
+    s = np.asarray(seq, dtype=np.int64)
+    out = np.zeros(len(s), dtype=bool)
+    if len(s) < 3:
+        return out
+
+    def dist(d):
+        d = d % SEQ_MODULUS
+        return np.minimum(d, SEQ_MODULUS - d)
+
+    skip = (s[2:] - s[:-2]) % SEQ_MODULUS
+    out[1:-1] = (skip == 2) & (dist(s[1:-1] - s[:-2]) > far) & (dist(s[2:] - s[1:-1]) > far)
+    if t is not None:
+        t = np.asarray(t, float)
+        between = (t[1:-1] > t[:-2]) & (t[1:-1] < t[2:])
+        out[1:-1] &= between
+    return out
+
+
 def _order(keys, values, lines, *, unwrap):
     """Place rows by packet counter (``unwrap=True``) or time stamp.
 
@@ -263,6 +292,12 @@ def _read_canonical(path, options):
     keep = np.flatnonzero(~bad_seq)
     if len(keep) == 0:
         raise LogFormatError(path, "every data row is corrupt (no valid seq)")
+    lone = _lone_counters(seq[keep], t=table.column("t")[keep] if "t" in table.columns else None)
+    for i in np.flatnonzero(lone):
+        corrupt.append(CorruptLine(int(table.line_numbers[keep[i]]),
+                                   f"seq {int(seq[keep[i]])} disagrees with both neighbours ({int(seq[keep[i - 1]])}, "
+                                   f"{int(seq[keep[i + 1]])}): a corrupted counter"))
+    keep = keep[~lone]
     warnings = []
     sampling = {}
     has_t = "t" in table.columns
