@@ -301,3 +301,36 @@ def test_an_early_packet_next_to_a_lost_one_is_kept_when_its_time_stamp_says_so(
     lg = read_log(make_log(tmp_path / "e.csv", lines), options=ReadOptions(min_segment_s=0.1))
     r = lg.report
     assert not r.corrupt_lines and r.kept == 399 and r.missing_samples == 1 and r.reordered == 1
+
+
+@pytest.mark.parametrize("case", ["reboot_high", "reboot_low", "reset_with_time"])
+def test_a_counter_restart_keeps_every_packet_in_file_order(tmp_path, case):
+    """seq 10000..11999 then 0..1999 (read before as 8,000 missing samples with the halves
+    swapped), or 0..2999 then 0..999 (1,000 real packets dropped as conflicts): a restart, counted
+    in counter_restarts with its line, a new segment, every packet kept in file order."""
+    if case == "reboot_high":
+        first, second = range(10000, 12000), range(0, 2000)
+    elif case == "reboot_low":
+        first, second = range(0, 3000), range(0, 1000)
+    else:  # the counter falls back 300 while the time stamps go on: not a late block
+        first, second = range(5000, 6000), range(4700, 5700)
+    lines = [row(s, k) for k, s in enumerate(first)] + [row(s, len(first) + k) for k, s in enumerate(second)]
+    lg = read_log(make_log(tmp_path / "r.csv", lines), options=ReadOptions(min_segment_s=0.1))
+    r = lg.report
+    assert r.counter_restarts == (3 + len(first) + 1,)
+    assert (r.kept, r.missing_samples, len(r.conflict_lines), r.reordered) == (len(lines), 0, 0, 0)
+    assert [len(s) for s in lg.segments] == [len(first), len(second)]
+    got = np.concatenate([s.signals["theta1_dot"] for s in lg.segments])
+    np.testing.assert_allclose(got, 0.01 * np.arange(len(lines)), atol=1e-9)  # file order kept
+    assert any("restarted" in w for w in r.warnings)
+    check_accounting(r)
+
+
+def test_a_block_of_late_packets_is_not_a_restart(tmp_path):
+    """20 packets arriving 30 rows late carry their old time stamps: put back in place."""
+    lines = [row(k, k) for k in range(600)]
+    block = lines[200:220]
+    del lines[200:220]
+    lines[230:230] = block
+    lg = read_log(make_log(tmp_path / "l.csv", lines), options=ReadOptions(min_segment_s=0.1))
+    assert lg.report.counter_restarts == () and lg.report.missing_samples == 0 and len(lg.segments) == 1

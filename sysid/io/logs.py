@@ -80,6 +80,39 @@ class ReadOptions:
             raise OptionError(f"max_fill must be a positive integer, got {self.max_fill!r}")
 
 
+def _counter_restarts(seq, *, t=None, confirm=10, far=1000):
+    """Row indices (file order) where the packet counter restarted.
+
+    A restart is a backward jump that the following rows confirm: at least ``confirm`` rows
+    after it count on from the new value (steps of 1 to 3, for lost packets), and either the
+    jump goes back more than ``far`` packets (no link delays a packet by seconds), or it lands
+    on counters already seen since the last restart (a reboot counting 0, 1, ... again), or the
+    time column goes on forward across it (a block of late packets carries its old, earlier,
+    time stamps).
+    """
+    s = np.asarray(seq, dtype=np.int64)
+    out = []
+    start = 0
+    half = SEQ_MODULUS // 2
+    for i in range(1, len(s) - confirm):
+        d = int((s[i] - s[i - 1]) % SEQ_MODULUS)
+        if d < half:  # forward (or a wrap forward): not a restart
+            continue
+        back = SEQ_MODULUS - d
+        if back <= 8:
+            continue  # an ordinary out-of-order packet
+        steps = (s[i + 1 : i + 1 + confirm] - s[i : i + confirm]) % SEQ_MODULUS
+        if not np.all((steps >= 1) & (steps <= 3)):
+            continue
+        seen = set(s[start:i].tolist())
+        collides = sum(int(k) in seen for k in s[i : i + confirm]) >= confirm // 2
+        time_on = t is not None and t[i] > t[i - 1]
+        if back > far or collides or time_on:
+            out.append(i)
+            start = i
+    return out
+
+
 def _lone_counters(seq, *, t=None, far=8):
     """Rows whose counter disagrees with both neighbours, which agree with each other.
 
@@ -186,11 +219,30 @@ def _fill(pos, X):
 
 
 def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts_in, jitter,
-           signal_cols, transforms, units, experiment, metadata, options, sampling, warnings, corrupt):
-    """Shared back end: order, split, fill, resample, derive, and report."""
+           signal_cols, transforms, units, experiment, metadata, options, sampling, warnings, corrupt, epochs=()):
+    """Shared back end: order, split, fill, resample, derive, and report.
+
+    ``epochs``: indices into the kept rows where the packet counter restarted; each epoch is
+    ordered on its own, follows the previous one in file order and starts a new segment.
+    """
     values = table.values[keep_rows]
     lines = table.line_numbers[keep_rows]
-    keys, rows, dup, conflicts, reordered = _order(order_keys, values, lines, unwrap=unwrap)
+    cuts = [0, *epochs, len(order_keys)]
+    parts = [_order(order_keys[a:b], values[a:b], lines[a:b], unwrap=unwrap) for a, b in zip(cuts[:-1], cuts[1:])]
+    key_parts, row_parts, forced = [], [], []
+    next_key, n_rows = None, 0
+    for (k, r, _, _, _), a in zip(parts, cuts[:-1]):
+        if next_key is not None:
+            k = k - k[0] + next_key  # this epoch follows the previous one in file order
+            forced.append(n_rows - 1)
+        key_parts.append(k)
+        row_parts.append(r + a)
+        next_key = k[-1] + 1
+        n_rows += len(r)
+    keys, rows = np.concatenate(key_parts), np.concatenate(row_parts)
+    dup = sum(p[2] for p in parts)
+    conflicts = [c for p in parts for c in p[3]]
+    reordered = sum(p[4] for p in parts)
     values = values[rows]
     kept = len(rows)
     if unwrap:
@@ -202,6 +254,8 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
         pos = np.concatenate(([0], np.cumsum(np.maximum(np.rint(dts / Ts_in), 1)))).astype(np.int64)
     steps = np.diff(pos)
     missing, filled, breaks = _gap_index(steps, options)
+    if forced:
+        breaks = np.union1d(breaks, np.asarray(forced, dtype=np.int64))
     plan = plan_rate(Ts_in, options.Ts, jitter_std=jitter)
     bounds = np.concatenate(([0], breaks + 1, [kept]))
     cols = [table.columns.index(c) for c in signal_cols]
@@ -246,6 +300,7 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
         conflict_lines=tuple(conflicts),
         reordered=reordered,
         corrupt_lines=tuple(sorted(corrupt, key=lambda c: c.line)),
+        counter_restarts=tuple(int(lines[i]) for i in epochs),
         outside_window=lines_outside,
         filled_samples=filled,
         segments=tuple(infos),
@@ -298,7 +353,11 @@ def _read_canonical(path, options):
                                    f"seq {int(seq[keep[i]])} disagrees with both neighbours ({int(seq[keep[i - 1]])}, "
                                    f"{int(seq[keep[i + 1]])}): a corrupted counter"))
     keep = keep[~lone]
+    restarts = _counter_restarts(seq[keep], t=table.column("t")[keep] if "t" in table.columns else None)
     warnings = []
+    if restarts:
+        warnings.append(f"the packet counter restarted at line(s) {', '.join(str(int(table.line_numbers[keep[i]])) for i in restarts)} "
+                        "(a reboot of the robot?): the packets after each restart follow in file order as a new segment")
     sampling = {}
     has_t = "t" in table.columns
     if "Ts" in meta:
@@ -351,7 +410,7 @@ def _read_canonical(path, options):
         order_keys=seq[keep], unwrap=True, Ts_in=Ts_in, jitter=0.0,
         signal_cols=list(CANONICAL_SIGNALS), transforms=ident, units=units,
         experiment=experiment, metadata=meta_out, options=options, sampling=sampling,
-        warnings=warnings, corrupt=corrupt,
+        warnings=warnings, corrupt=corrupt, epochs=restarts,
     )
 
 

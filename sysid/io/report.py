@@ -77,6 +77,7 @@ class FileReport:
     min_segment_s: float = 0.0
     warnings: tuple = field(default_factory=tuple)
     metadata: dict = field(default_factory=dict)
+    counter_restarts: tuple = field(default_factory=tuple)  # line numbers where the counter restarted
 
     @property
     def conflicts(self):
@@ -109,6 +110,7 @@ class FileReport:
             "conflicts": self.conflicts,
             "conflict_lines": list(self.conflict_lines),
             "reordered": self.reordered,
+            "counter_restarts": list(self.counter_restarts),
             "corrupt_lines": [c.to_dict() for c in self.corrupt_lines],
             "outside_window": self.outside_window,
             "filled_samples": self.filled_samples,
@@ -149,6 +151,7 @@ class FileReport:
             min_segment_s=d["min_segment_s"],
             warnings=tuple(d["warnings"]),
             metadata=d["metadata"],
+            counter_restarts=tuple(d.get("counter_restarts", ())),
         )
 
 
@@ -197,6 +200,9 @@ class IngestReport:
                 notes.append(f"conflicting copies (same seq, other content) skipped at lines {shown}")
             if f.reordered:
                 notes.append(f"{f.reordered} out-of-order packets put back in place")
+            if f.counter_restarts:
+                notes.append(f"the counter restarted {len(f.counter_restarts)} time(s), at line(s) "
+                             f"{', '.join(map(str, f.counter_restarts))}: every packet kept, a new segment each time")
             if f.filled_samples:
                 notes.append(f"{f.filled_samples} missing samples filled ({f.fill_method})")
             if f.outside_window:
