@@ -134,3 +134,20 @@ def test_real_drive_log_LOG028():
     kin = 0.0415 / 0.174 * (seg.signals["theta2_dot"] - seg.signals["theta1_dot"])
     assert np.corrcoef(kin, seg.signals["psi_dot"])[0, 1] > 0.95
     assert len(seg) == pytest.approx(15.6 / 0.005, abs=2)
+
+
+def test_a_corrupt_row_at_a_fixed_rate_is_a_missing_sample(tmp_path):
+    """With [time] Ts the rows are the clock: a corrupt row leaves a gap (one missing sample, a new
+    segment) and later samples keep their true times, so windows pick the right rows."""
+    fixed = SCHEMA.replace('column = "time_ms"\nscale = 0.001', "Ts = 0.001") + \
+        "\n[[windows]]\nstart = 0.5\nend = 1.5\n"
+    (tmp_path / "s.toml").write_text(fixed)
+    path = write_foreign(tmp_path / "log.csv", np.arange(0, 2000.0))
+    lines = path.read_text().splitlines()
+    lines[1 + 700] = "garbage,,"  # the row of t = 0.700 s
+    path.write_text("\n".join(lines) + "\n")
+    r = read_log(path, schema=tmp_path / "s.toml", options=ReadOptions(min_segment_s=0)).report
+    assert r.missing_samples == 1 and len(r.segments) == 2 and [c.line for c in r.corrupt_lines] == [702]
+    assert r.segments[1].t_start == pytest.approx(0.701)  # its true time, not 0.700
+    assert r.kept == 1000 and r.outside_window == 999  # rows 500..1500 minus the corrupt one
+    assert r.rows == r.kept + r.outside_window + len(r.corrupt_lines)

@@ -424,7 +424,9 @@ def _read_foreign(path, schema, options):
         sampling = {"source": f"median step of column {schema.time_column}", "Ts_in": Ts_in, "t_jitter_std": jitter}
     else:
         Ts_in, jitter = schema.Ts, 0.0
-        t = np.arange(len(table.values)) * Ts_in
+        # a row's time is its place among the data lines: a corrupt line at a fixed rate is a
+        # missing sample (a gap), not a reason to move every later sample one period earlier
+        t = (table.line_numbers - table.header_line - 1) * Ts_in
         sampling = {"source": "schema Ts", "Ts_in": Ts_in}
     inside = np.ones(len(t), dtype=bool)
     if schema.windows:
