@@ -37,6 +37,15 @@ def _ingest(args):
     return read_logs(args.logs, schema=args.schema, options=options)
 
 
+def _usable(dataset, args):
+    """Refuse logs of which no segment is long enough to use (exit 2, naming the option)."""
+    if not any(s.used for lg in dataset.logs for s in lg.segments):
+        longest = max((s.output_length * dataset.Ts for lg in dataset.logs for s in lg.report.segments), default=0.0)
+        raise InputError(f"no segment of {', '.join(str(p) for p in args.logs)} is at least --min-segment "
+                         f"{args.min_segment:g} s long (the longest has {longest:.3g} s): nothing to identify")
+    return dataset
+
+
 def _cmd_inspect(args, out):
     if args.out:
         check_out_dir(args.out)
@@ -94,6 +103,7 @@ def _cmd_identify(args, out):
     check_out_dir(args.out)
     dataset = _ingest(args)
     print(dataset.report.table(), file=out)
+    _usable(dataset, args)
     files = {"ingest.json": dataset.report.to_dict()}
     options = IdentifyOptions(armax=tuple(args.armax), bj=tuple(args.bj), yaw_delay=args.yaw_delay,
                               tilt_zero_at_one=not args.no_tilt_zero,

@@ -33,7 +33,7 @@ def test_inspect_prints_table_and_writes_json(tmp_path, faulty_log, capsys):
 
 def test_identify_writes_ingest_json(tmp_path, faulty_log, capsys):
     out = tmp_path / "o"
-    assert identify_main([str(faulty_log), "--out", str(out)]) == 0
+    assert identify_main([str(faulty_log), "--min-segment", "0.1", "--out", str(out)]) == 0
     assert json.loads((out / "ingest.json").read_text())["files"][0]["path"] == str(faulty_log)
 
 
@@ -125,3 +125,10 @@ def test_numeric_options_are_checked_before_any_work(tmp_path, faulty_log, capsy
         identify_main([str(faulty_log), flag, value, "--out", str(tmp_path / "o")])
     assert exit_.value.code == 2
     assert flag in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_logs_without_a_usable_segment_are_bad_input(tmp_path, faulty_log, capsys):
+    out = tmp_path / "o"
+    assert identify_main([str(faulty_log), "--min-segment", "100", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--min-segment 100" in err and "nothing to identify" in err and not out.exists()
