@@ -97,6 +97,10 @@ def test_windows_count_rows_outside(tmp_path):
         (lambda s: s.replace('column = "time_ms"', ''), "exactly one of"),
         (lambda s: s + "\n[signals.foo]\ncolumn='x'\n", "unknown signal"),
         (lambda s: s.replace("[time]", "[time"), "not valid TOML"),
+        (lambda s: 'metadata = "balance"\n' + s.replace('[metadata]\nexperiment = "yaw"\n', ""), "must be a table"),
+        (lambda s: "windows = [1, 2]\n" + s, "windows #1 must be a \\[\\[windows\\]\\] table"),
+        (lambda s: s.replace('column = "time_ms"', "column = 5"), "column must be a text"),
+        (lambda s: s.replace('column = "vl"', "column = 7"), "column must be a text"),
     ],
 )
 def test_bad_schemas(tmp_path, edit, match):
@@ -151,3 +155,12 @@ def test_a_corrupt_row_at_a_fixed_rate_is_a_missing_sample(tmp_path):
     assert r.segments[1].t_start == pytest.approx(0.701)  # its true time, not 0.700
     assert r.kept == 1000 and r.outside_window == 999  # rows 500..1500 minus the corrupt one
     assert r.rows == r.kept + r.outside_window + len(r.corrupt_lines)
+
+
+def test_a_schema_that_is_a_folder_or_not_utf8_is_a_schema_error(tmp_path):
+    (tmp_path / "dir.toml").mkdir()
+    with pytest.raises(SchemaError, match="is a folder"):
+        load_schema(tmp_path / "dir.toml")
+    (tmp_path / "bin.toml").write_bytes(b"\xff\xfe[schema]\n")
+    with pytest.raises(SchemaError, match="not UTF-8 text.*0xff"):
+        load_schema(tmp_path / "bin.toml")

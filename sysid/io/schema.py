@@ -106,7 +106,21 @@ def _number(path, where, value):
     return float(value)
 
 
+def _table(path, where, value):
+    """``value`` must be a TOML table (``[where]``)."""
+    if not isinstance(value, dict):
+        raise SchemaError(path, f"[{where}] must be a table of keys, got {value!r}")
+    return value
+
+
+def _text(path, where, value):
+    if not isinstance(value, str):
+        raise SchemaError(path, f"{where} must be a text in quotes (a column name), got {value!r}")
+    return value
+
+
 def _check_keys(path, where, table, allowed):
+    _table(path, where, table)
     extra = sorted(set(table) - set(allowed))
     if extra:
         raise SchemaError(
@@ -128,6 +142,13 @@ def load_schema(path):
             doc = tomllib.load(fh)
     except FileNotFoundError:
         raise SchemaError(path, "no such schema file") from None
+    except IsADirectoryError:
+        raise SchemaError(path, "is a folder, expected a TOML schema file") from None
+    except PermissionError:
+        raise SchemaError(path, "cannot be read (permission denied)") from None
+    except UnicodeDecodeError as exc:
+        raise SchemaError(path, f"is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
+                                "TOML files are UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
         raise SchemaError(path, f"not valid TOML: {exc}") from None
     _check_keys(path, "top level", doc, ("schema", "time", "metadata", "signals", "windows"))
@@ -140,6 +161,8 @@ def load_schema(path):
         raise SchemaError(path, "missing [time] table: give column = \"...\" or Ts = <seconds>")
     _check_keys(path, "time", time, ("column", "scale", "Ts"))
     time_column = time.get("column")
+    if time_column is not None:
+        _text(path, "[time] column", time_column)
     Ts = time.get("Ts")
     if (time_column is None) == (Ts is None):
         raise SchemaError(path, "[time] needs exactly one of column = \"...\" or Ts = <seconds>")
@@ -150,14 +173,14 @@ def load_schema(path):
                                     f"got {Ts}")
     time_scale = _number(path, "[time] scale", time.get("scale", 1.0))
 
-    metadata = {str(k): v for k, v in doc.get("metadata", {}).items()}
+    metadata = {str(k): v for k, v in _table(path, "metadata", doc.get("metadata", {})).items()}
     if metadata.get("experiment") not in EXPERIMENTS:
         raise SchemaError(
             path,
             f"[metadata] experiment must be one of {', '.join(EXPERIMENTS)}; got {metadata.get('experiment')!r}",
         )
 
-    raw_signals = doc.get("signals", {})
+    raw_signals = _table(path, "signals", doc.get("signals", {}))
     unknown = sorted(set(raw_signals) - set(CANONICAL_SIGNALS))
     if unknown:
         raise SchemaError(
@@ -177,7 +200,7 @@ def load_schema(path):
         if sign not in (1.0, -1.0):
             raise SchemaError(path, f"[{where}] sign must be 1 or -1, got {sign:g}")
         signals[sig] = SignalMap(
-            column=str(spec["column"]),
+            column=_text(path, f"[{where}] column", spec["column"]),
             scale=_number(path, f"[{where}] scale", spec.get("scale", 1.0)),
             offset=_number(path, f"[{where}] offset", spec.get("offset", 0.0)),
             sign=sign,
@@ -185,7 +208,12 @@ def load_schema(path):
         )
 
     windows = []
-    for i, w in enumerate(doc.get("windows", [])):
+    raw_windows = doc.get("windows", [])
+    if not isinstance(raw_windows, list):
+        raise SchemaError(path, f"windows must be [[windows]] tables with start and end (s), got {raw_windows!r}")
+    for i, w in enumerate(raw_windows):
+        if not isinstance(w, dict):
+            raise SchemaError(path, f"windows #{i + 1} must be a [[windows]] table with start and end (s), got {w!r}")
         _check_keys(path, f"windows #{i + 1}", w, ("start", "end"))
         start = _number(path, f"windows #{i + 1} start", w.get("start", float("-inf")))
         end = _number(path, f"windows #{i + 1} end", w.get("end", float("inf")))
