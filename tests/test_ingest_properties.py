@@ -1,4 +1,10 @@
-"""Property-based tests: random logs with random link faults are accounted for exactly."""
+"""Property-based tests: random logs with random link faults are accounted for exactly.
+
+The faults: lost, corrupt (six kinds), duplicated, conflicting and swapped packets, a break
+character inside a line (\\v, \\f, \\x1c, \\x85, U+2028, a lone \\r: one corrupt line each), a single
+corrupted counter between two plain neighbours (one corrupt line, its sample missing), and RFC 4180
+quoted lines (read as plain ones).
+"""
 
 import numpy as np
 from hypothesis import HealthCheck, assume, given, settings
@@ -16,7 +22,13 @@ GARBAGE = [
     lambda s, k: row(s, k)[: len(row(s, k)) // 2],  # truncated line
 ]
 
-fates = st.sampled_from(["ok"] * 6 + ["lost", "corrupt", "dup", "conflict", "swap"])
+BREAKS = ["\x0b", "\x0c", "\x1c", "\x85", "\u2028", "\r"]  # not line breaks: the line is corrupt
+
+fates = st.sampled_from(["ok"] * 6 + ["lost", "corrupt", "dup", "conflict", "swap", "break", "counter", "quoted"])
+
+
+def quoted(line):
+    return ",".join(f'"{f}"' for f in line.split(","))
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -36,6 +48,25 @@ def test_every_row_is_accounted_for(tmp_path, start, plan, fill):
         if fate == "corrupt":
             lines.append(GARBAGE[g](s, k))
             n_corrupt += 1
+            continue
+        if fate == "break":
+            ln = row(s, k)
+            lines.append(ln[:7] + BREAKS[g % len(BREAKS)] + ln[7:])
+            n_corrupt += 1
+            continue
+        if fate == "counter":
+            # one wrong digit in the counter, between two plain neighbours: a corrupt line
+            if 0 < k < len(plan) - 1 and plan[k - 1][0] == "ok" and plan[k + 1][0] == "ok" and pending_swap is None:
+                lines.append(row((s + 300 + 1000 * g) % 65536, k))
+                n_corrupt += 1
+                continue
+            fate = "ok"
+        if fate == "quoted":
+            kept_k.append(k)
+            lines.append(quoted(row(s, k)))
+            if pending_swap is not None:
+                lines.append(pending_swap)
+                pending_swap = None
             continue
         kept_k.append(k)
         if fate == "swap" and pending_swap is None:
@@ -61,6 +92,7 @@ def test_every_row_is_accounted_for(tmp_path, start, plan, fill):
     assert r.rows == r.kept + r.duplicates + r.conflicts + r.corrupt + r.outside_window
     assert (r.kept, r.duplicates, r.conflicts, r.corrupt) == (len(kept_k), n_dup, n_conf, n_corrupt)
     assert r.missing_samples == (kept_k[-1] - kept_k[0] + 1) - len(kept_k)
+    assert r.counter_restarts == ()
     # segments cover exactly the kept samples (plus filled ones), without overlap, in order
     assert sum(sg.length for sg in r.segments) == r.kept + r.filled_samples
     covered = np.concatenate([np.arange(sg.start, sg.start + sg.length) for sg in r.segments])

@@ -94,13 +94,12 @@ def _counter_restarts(seq, *, t=None, confirm=10, far=1000):
     out = []
     start = 0
     half = SEQ_MODULUS // 2
-    for i in range(1, len(s) - confirm):
-        d = int((s[i] - s[i - 1]) % SEQ_MODULUS)
-        if d < half:  # forward (or a wrap forward): not a restart
-            continue
-        back = SEQ_MODULUS - d
-        if back <= 8:
-            continue  # an ordinary out-of-order packet
+    steps_all = (s[1:] - s[:-1]) % SEQ_MODULUS
+    backward = np.flatnonzero((steps_all >= half) & (SEQ_MODULUS - steps_all > 8)) + 1  # beyond out-of-order
+    for i in backward.tolist():
+        if i >= len(s) - confirm:
+            break
+        back = SEQ_MODULUS - int(steps_all[i - 1])
         steps = (s[i + 1 : i + 1 + confirm] - s[i : i + confirm]) % SEQ_MODULUS
         if not np.all((steps >= 1) & (steps <= 3)):
             continue
@@ -122,7 +121,8 @@ def _lone_counters(seq, *, t=None, far=8):
     invent a gap, reorder hundreds of packets or drop a real packet as a conflict.  A packet that
     merely arrived early or late leaves its neighbours consecutive (``k``, ``k + 1``) and is not
     flagged.  With a time column the row's own time stamp must also put it between its
-    neighbours (an early packet carries its own, later, time).
+    neighbours (an early packet carries its own, later, time), and the neighbours may then be
+    up to four apart (a lost or swapped packet next to the corrupted one).
     """
     s = np.asarray(seq, dtype=np.int64)
     out = np.zeros(len(s), dtype=bool)
@@ -133,12 +133,31 @@ def _lone_counters(seq, *, t=None, far=8):
         d = d % SEQ_MODULUS
         return np.minimum(d, SEQ_MODULUS - d)
 
-    skip = (s[2:] - s[:-2]) % SEQ_MODULUS
-    out[1:-1] = (skip == 2) & (dist(s[1:-1] - s[:-2]) > far) & (dist(s[2:] - s[1:-1]) > far)
-    if t is not None:
-        t = np.asarray(t, float)
-        between = (t[1:-1] > t[:-2]) & (t[1:-1] < t[2:])
-        out[1:-1] &= between
+    t = None if t is None else np.asarray(t, float)
+
+    def lone(i, a, b):
+        """Row i against its neighbours a < i < b (b - a - 2 other suspects between them)."""
+        skip = (s[b] - s[a]) % SEQ_MODULUS
+        ok = dist(s[i] - s[a]) > far and dist(s[b] - s[i]) > far
+        if t is None:
+            return ok and skip == b - a
+        # the time stamp confirms the row's place, so a lost or swapped neighbour may be next to it
+        return ok and b - a <= skip <= b - a + 2 and t[a] < t[i] < t[b]
+
+    # first pass vectorised (a log has millions of rows), then each suspect on its own
+    near = (dist(s[1:-1] - s[:-2]) > far) & (dist(s[2:] - s[1:-1]) > far)
+    suspects = [i for i in (np.flatnonzero(near) + 1).tolist() if lone(i, i - 1, i + 1)]
+    # a real row between two corrupted counters looks lone too: judge every suspect against its
+    # nearest neighbours that are not suspects
+    marked = set(suspects)
+    for i in suspects:
+        a, b = i - 1, i + 1
+        while a in marked:
+            a -= 1
+        while b in marked:
+            b += 1
+        if a >= 0 and b < len(s) and lone(i, a, b):
+            out[i] = True
     return out
 
 
