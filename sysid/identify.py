@@ -187,6 +187,15 @@ def _validate(result, data):
     return float(np.mean(c.fits)), sim, r.verdict
 
 
+def _warm_refit(fit, result, pem):
+    """The refit on single logs: from ``result`` without restarts for polynomial models (a warm
+    start, as MATLAB's ``pem(data, sys)``), ``fit`` itself for the fast first-order fits."""
+    if not hasattr(result, "start_parameters"):
+        return fit
+    start = result.start_parameters()
+    return lambda d: fit(d, theta0=start, options=replace(pem, restarts=0))
+
+
 def identify(dataset, *, options=None):
     """Fit every model the dataset supports.
 
@@ -218,13 +227,7 @@ def identify(dataset, *, options=None):
         except InputError as exc:
             raise type(exc)(f"{label} model from {', '.join(files(kind))}: {exc}") from None
         f1, fs, verdict = _validate(result, deviations(data, o.detrend))
-        refit = fit
-        if hasattr(result, "start_parameters"):  # refits on single logs start from this estimate
-            start = result.start_parameters()
-
-            def refit(d, start=start):
-                return fit(d, theta0=start, options=replace(o.pem, restarts=0))
-        fitted.append(FittedModel(key, label, result, f1, fs, verdict, files(kind), refit))
+        fitted.append(FittedModel(key, label, result, f1, fs, verdict, files(kind), _warm_refit(fit, result, o.pem)))
 
     if "balance" in kinds:
         na, nb, nc, nk = o.armax

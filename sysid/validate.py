@@ -144,25 +144,11 @@ def _orthonormal(M, rtol=1e-10):
 
 
 def _free_response_basis(spec, theta, n):
-    """Orthonormal basis ``(n, r)`` of the predictor's free responses over ``n`` samples.
+    """Orthonormal basis ``(n, r)`` of the predictor's free responses over ``n`` samples: the
+    directions the estimated initial states remove from the residuals (the engine's own)."""
+    from .estimate import engine
 
-    The prediction error ``eps = (D/C)(A y - (B/F) u)`` responds to the initial states of its
-    filters along the shifted impulse responses of ``D/(C F)`` (the states of ``B/F``), ``D/C``
-    (the pre-sample part of ``A y``) and ``1/C`` (the states of ``D/C``): the directions that
-    the estimated initial states remove from the residuals.
-    """
-    A, B, C, D, F = spec.unpack(theta)
-    imp = np.zeros(n)
-    imp[0] = 1.0
-    cols = []
-    for num, den, m in ((D, np.convolve(C, F), max(len(B), len(F)) - 1), (D, C, len(A) - 1),
-                        ([1.0], C, max(len(D), len(C)) - 1)):
-        h = signal.lfilter(num, den, imp) if m else None
-        for j in range(min(m, n)):
-            col = np.zeros(n)
-            col[j:] = h[: n - j]
-            cols.append(col)
-    return _orthonormal(np.column_stack(cols) if cols else np.zeros((n, 0)))
+    return _orthonormal(engine.free_responses(spec, theta, n))
 
 
 def _process_fit(model, y, U):

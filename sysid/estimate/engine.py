@@ -32,7 +32,8 @@ import numpy as np
 from scipy import linalg, signal
 from scipy.optimize import brentq
 
-__all__ = ["Evaluation", "evaluate", "levenberg_marquardt", "poly_search", "covariance", "stabilize", "reflect",
+__all__ = ["Evaluation", "evaluate", "free_responses", "levenberg_marquardt", "poly_search", "covariance",
+           "stabilize", "reflect",
            "scaled_r_factor"]
 
 
@@ -80,6 +81,16 @@ def _state_counts(A, B, C, D, F):
     return sizes
 
 
+def free_responses(spec, theta, n):
+    """Responses (``n`` samples) of the prediction error to unit initial states of its filters.
+
+    Their span is what an estimated initial state removes from the residuals of a segment
+    (used by :func:`sysid.validate.resid` to count and project the same directions).
+    """
+    A, B, C, D, F = spec.unpack(theta)
+    return _free_responses(A, B, C, D, F, n, _state_counts(A, B, C, D, F))
+
+
 def _free_responses(A, B, C, D, F, L, counts):
     """Responses (first L samples) of the prediction error to unit initial states (see _state_counts)."""
     imp = np.zeros(L)
@@ -88,7 +99,7 @@ def _free_responses(A, B, C, D, F, L, counts):
     for num, den, m in zip((-D, D, [1.0]), (np.convolve(C, F), C, C), counts):
         if m:
             h = signal.lfilter(num, den, imp)
-            for j in range(m):
+            for j in range(min(m, L)):
                 col = np.zeros(L)
                 col[j:] = h[: L - j]
                 cols.append(col)
@@ -523,7 +534,7 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
         c = Us.T @ qe
         keep = sv > 1e-15 * sv[0]
         sv, c, Vst = sv[keep], c[keep], Vst[keep]
-        gn = sv * c / sv**2
+        gn = c / sv
         gn_norm = float(np.linalg.norm(gn))
         radius = gn_norm if radius is None else radius
         improved = False
