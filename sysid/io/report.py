@@ -200,9 +200,6 @@ class IngestReport:
                 notes.append(f"conflicting copies (same seq, other content) skipped at lines {shown}")
             if f.reordered:
                 notes.append(f"{f.reordered} out-of-order packets put back in place")
-            if f.counter_restarts:
-                notes.append(f"the counter restarted {len(f.counter_restarts)} time(s), at line(s) "
-                             f"{', '.join(map(str, f.counter_restarts))}: every packet kept, a new segment each time")
             if f.filled_samples:
                 notes.append(f"{f.filled_samples} missing samples filled ({f.fill_method})")
             if f.outside_window:
