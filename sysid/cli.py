@@ -7,16 +7,21 @@ Exit codes: 0 success, 1 failure of the computation itself, 2 bad input
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from . import __version__
 from .errors import InputError
 from .io import ReadOptions, read_logs
-from .io.output import check_out_dir, write_results
+from .io.output import MARKER, check_out_dir, write_results
 
 __all__ = ["main", "identify_main"]
+
+# the files the running command has moved into place (what an interruption leaves behind)
+_WRITTEN = []
 
 
 def _add_ingest_args(p):
@@ -46,14 +51,52 @@ def _usable(dataset, args):
     return dataset
 
 
+def _stamp(out_dir, names):
+    """What identifies the files ``names`` (and the result marker) in ``out_dir`` now."""
+    stamps = []
+    for name in (MARKER, *names):
+        try:
+            st = os.stat(Path(out_dir) / name)
+        except OSError:
+            stamps.append(None)
+        else:
+            stamps.append((st.st_ino, st.st_mtime_ns, st.st_size))
+    return stamps
+
+
+def _write(out_dir, files, out, *, mode="replace"):
+    """write_results, printing the written files on ``out`` (unless None), and recording them for
+    an interruption's message."""
+    before = _stamp(out_dir, files)
+    try:
+        paths = write_results(out_dir, files, mode=mode)
+    except KeyboardInterrupt:
+        # write_results defers Ctrl-C while it moves the files into place: arriving then, it
+        # surfaces once they are there
+        if _stamp(out_dir, files) != before:
+            _WRITTEN.extend(Path(out_dir) / name for name in files)
+        raise
+    _WRITTEN.extend(paths)
+    for path in paths if out is not None else ():
+        print(f"wrote {path}", file=out)
+    return paths
+
+
+def _interrupted_message():
+    """The one line of a Ctrl-C: whether the command had written anything yet."""
+    if not _WRITTEN:
+        return "interrupted: nothing written"
+    folders = list(dict.fromkeys(str(p.parent) for p in _WRITTEN))
+    return f"interrupted: {len(_WRITTEN)} file(s) had already been written (to {', '.join(folders)})"
+
+
 def _cmd_inspect(args, out):
     if args.out:
         check_out_dir(args.out)
     dataset = _ingest(args)
     print(dataset.report.table(), file=out)
     if args.out:
-        for path in write_results(args.out, {"ingest.json": dataset.report.to_dict()}):
-            print(f"wrote {path}", file=out)
+        _write(args.out, {"ingest.json": dataset.report.to_dict()}, out)
     return 0
 
 
@@ -132,8 +175,7 @@ def _cmd_identify(args, out):
         from .identify import load_models_from_identification
 
         _design_into(load_models_from_identification(ident), ident.levels, args, files, out)
-    for path in write_results(args.out, files):
-        print(f"wrote {path}", file=out)
+    _write(args.out, files, out)
     return 0
 
 
@@ -192,8 +234,7 @@ def _cmd_design(args, out):
     _design_into(models, load_signal_levels(args.models), args, files, out)
     if not files:
         return 1
-    for path in write_results(args.out, files, mode="update"):
-        print(f"wrote {path}", file=out)
+    _write(args.out, files, out, mode="update")
     return 0
 
 
@@ -215,9 +256,7 @@ def _cmd_validate(args, out):
         sim = "unstable" if r["fit_simulation"] is None else f"{r['fit_simulation']:.1f}"
         print(f"{r['model']:<10} {r['N']:>7} {r['fit_1step']:>13.1f} {sim:>10}  {r['residuals']}", file=out)
     if args.out:
-        for path in write_results(args.out, {"validation.json": {"models": str(args.models), "rows": rows}},
-                                  mode="update"):
-            print(f"wrote {path}", file=out)
+        _write(args.out, {"validation.json": {"models": str(args.models), "rows": rows}}, out, mode="update")
     return 0
 
 
@@ -271,7 +310,7 @@ def _cmd_simulate(args, out):
     )
     result = simulate(config, seed=args.seed)
     name = f"{args.robot}_{args.experiment}_seed{args.seed}.csv"
-    path = write_results(args.out, {name: result.text()}, mode="update")[0]
+    path = _write(args.out, {name: result.text()}, None, mode="update")[0]
     t = result.truth
     print(
         f"wrote {path}: {len(result.t)} samples ({args.seconds:g} s) of a {args.experiment} experiment on "
@@ -330,6 +369,7 @@ def build_parser():
 
 def _run(parser, argv, out=None):
     out = out or sys.stdout
+    _WRITTEN.clear()
     args = parser.parse_args(argv)
     try:
         return args.func(args, out)
@@ -340,7 +380,7 @@ def _run(parser, argv, out=None):
         sys.stderr.close()
         return 1
     except KeyboardInterrupt:
-        print("interrupted: nothing written", file=sys.stderr)
+        print(_interrupted_message(), file=sys.stderr)
         return 130
     except Exception as exc:  # a failure of the computation itself
         print(f"error: {type(exc).__name__}: {exc} (computation failed; please report with the logs)",
@@ -360,5 +400,7 @@ def identify_main(argv=None):
     return _run(parser, argv)
 
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+if __name__ == "__main__":  # pragma: no cover - python -m sysid.cli: as the console script
+    from sysid._entry import main as _console_main
+
+    _console_main()
