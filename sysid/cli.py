@@ -90,6 +90,40 @@ def _interrupted_message():
     return f"interrupted: {len(_WRITTEN)} file(s) had already been written (to {', '.join(folders)})"
 
 
+def _models_file(path):
+    """Refuse a models.json argument that is not a readable file, before any work (exit 2)."""
+    p = Path(path)
+    expected = "expected a models.json written by identify"
+    if p.is_dir():
+        hint = f"; did you mean {p / 'models.json'}?" if (p / "models.json").is_file() else ""
+        raise InputError(f"{p}: is a folder, {expected}{hint}")
+    if not p.exists():
+        raise InputError(f"{p}: no such file ({expected})")
+    try:
+        with open(p, "rb"):
+            pass
+    except OSError as exc:
+        raise InputError(f"{p}: cannot be read ({exc.strerror}; {expected})") from None
+    return p
+
+
+def _load_models(path):
+    """The models and signal levels of a models.json; anything else is bad input (exit 2)."""
+    from .identify import load_models, load_signal_levels
+
+    p = _models_file(path)
+    try:
+        return load_models(p), load_signal_levels(p)
+    except InputError as exc:
+        if str(p) in str(exc):
+            raise
+        raise InputError(f"{p}: {exc}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{p}: not UTF-8 text, expected a models.json written by identify") from None
+    except (AttributeError, TypeError, ValueError, IndexError, KeyError) as exc:
+        raise InputError(f"{p}: not a models.json written by identify (unexpected content: {exc})") from None
+
+
 def _cmd_inspect(args, out):
     if args.out:
         check_out_dir(args.out)
@@ -224,14 +258,12 @@ def _design_into(models, levels, args, files, out):
 
 
 def _cmd_design(args, out):
-    from .identify import load_models, load_signal_levels
-
     check_out_dir(args.out, mode="update")
-    models = load_models(args.models)
+    models, levels = _load_models(args.models)
     if "tilt" not in models:
         raise InputError(f"{args.models}: no tilt model (it comes from balance logs): no design")
     files = {}
-    _design_into(models, load_signal_levels(args.models), args, files, out)
+    _design_into(models, levels, args, files, out)
     if not files:
         return 1
     _write(args.out, files, out, mode="update")
@@ -239,11 +271,11 @@ def _cmd_design(args, out):
 
 
 def _cmd_validate(args, out):
-    from .identify import load_models, validate_models
+    from .identify import validate_models
 
     if args.out:
         check_out_dir(args.out, mode="update")
-    models = load_models(args.models)
+    models, _ = _load_models(args.models)
     dataset = _ingest(args)
     print(dataset.report.table(), file=out)
     rows = validate_models(models, dataset)

@@ -132,3 +132,45 @@ def test_logs_without_a_usable_segment_are_bad_input(tmp_path, faulty_log, capsy
     assert identify_main([str(faulty_log), "--min-segment", "100", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "--min-segment 100" in err and "nothing to identify" in err and not out.exists()
+
+
+def _not_a_models_json(tmp_path):
+    """(argument, what the one line must say) for models arguments that are not a models.json."""
+    empty_dir = tmp_path / "empty"
+    empty_dir.mkdir()
+    result_dir = tmp_path / "run"
+    result_dir.mkdir()
+    (result_dir / "models.json").write_text('{"models": {}}')
+    (tmp_path / "notes.txt").write_text("hello\n")
+    (tmp_path / "ingest.json").write_text('{"files": []}')
+    (tmp_path / "list.json").write_text('{"models": [1, 2]}')
+    (tmp_path / "latin1.json").write_bytes(b'{"models": "\xe9"}')
+    return [
+        (empty_dir, f"{empty_dir}: is a folder, expected a models.json written by identify\n"),
+        (result_dir, f"{result_dir}: is a folder, expected a models.json written by identify; "
+                     f"did you mean {result_dir / 'models.json'}?\n"),
+        (tmp_path / "missing.json", f"{tmp_path / 'missing.json'}: no such file"),
+        (tmp_path / "notes.txt", f"{tmp_path / 'notes.txt'}: not valid JSON"),
+        (tmp_path / "ingest.json", f"{tmp_path / 'ingest.json'}: expected a models.json"),
+        (tmp_path / "list.json", f"{tmp_path / 'list.json'}: not a models.json written by identify"),
+        (tmp_path / "latin1.json", f"{tmp_path / 'latin1.json'}: not UTF-8 text"),
+    ]
+
+
+@pytest.mark.parametrize("command", ["validate", "design"])
+def test_a_models_argument_that_is_not_a_models_json_is_bad_input(tmp_path, faulty_log, capsys, monkeypatch,
+                                                                  command):
+    import sysid.cli as cli
+
+    def no_work(*args):
+        raise AssertionError("work started before the models argument was checked")
+
+    monkeypatch.setattr(cli, "_ingest", no_work)
+    monkeypatch.setattr(cli, "_design_into", no_work)
+    out = tmp_path / "o"
+    for models, says in _not_a_models_json(tmp_path):
+        argv = [command, str(models)] + ([str(faulty_log)] if command == "validate" else []) + ["--out", str(out)]
+        assert main(argv) == 2, models
+        err = capsys.readouterr().err
+        assert err.startswith(f"error: {says}") and err.count("\n") == 1 and "please report" not in err, err
+        assert not out.exists()
