@@ -42,12 +42,29 @@ def _ingest(args):
     return read_logs(args.logs, schema=args.schema, options=options)
 
 
-def _usable(dataset, args):
-    """Refuse logs of which no segment is long enough to use (exit 2, naming the option)."""
+def _stuck_counter(report):
+    """True when every row of a log that is neither corrupt nor outside the window has the same
+    packet counter: one packet kept, every other row a duplicate or conflicting copy of it."""
+    valid = report.rows - report.corrupt - report.outside_window
+    return report.kept == 1 and valid > 1 and report.duplicates + report.conflicts == valid - 1
+
+
+def _usable(dataset, args, *, job="identify"):
+    """Refuse logs that cannot be used (exit 2, in the user's terms): a log whose packet counter
+    is stuck, or logs of which no segment reaches --min-segment."""
+    for lg in dataset.logs:
+        r = lg.report
+        if _stuck_counter(r):
+            raise InputError(f"{lg.path}: the packet counter (seq) is stuck: all {r.rows - r.corrupt - r.outside_window} "
+                             f"rows have the same seq, so only one packet is kept ({r.duplicates + r.conflicts} "
+                             f"dropped as copies of it): nothing to {job}")
     if not any(s.used for lg in dataset.logs for s in lg.segments):
+        kinds = list(dict.fromkeys(lg.experiment for lg in dataset.logs))
+        what = f"{' and '.join(kinds)} log{'s' if len(dataset.logs) > 1 else ''} too short"
         longest = max((s.output_length * dataset.Ts for lg in dataset.logs for s in lg.report.segments), default=0.0)
-        raise InputError(f"no segment of {', '.join(str(p) for p in args.logs)} is at least --min-segment "
-                         f"{args.min_segment:g} s long (the longest has {longest:.3g} s): nothing to identify")
+        raise InputError(f"{what}: no segment of {', '.join(str(lg.path) for lg in dataset.logs)} is at least "
+                         f"--min-segment {args.min_segment:g} s long (the longest has {longest:.3g} s): "
+                         f"nothing to {job}")
     return dataset
 
 
@@ -278,6 +295,7 @@ def _cmd_validate(args, out):
     models, _ = _load_models(args.models)
     dataset = _ingest(args)
     print(dataset.report.table(), file=out)
+    _usable(dataset, args, job="validate")
     rows = validate_models(models, dataset)
     print("", file=out)
     print(f"{'model':<10} {'N':>7} {'fit 1-step %':>13} {'fit sim %':>10}  residuals", file=out)

@@ -132,6 +132,49 @@ def test_logs_without_a_usable_segment_are_bad_input(tmp_path, faulty_log, capsy
     assert identify_main([str(faulty_log), "--min-segment", "100", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "--min-segment 100" in err and "nothing to identify" in err and not out.exists()
+    assert err.startswith("error: balance log too short: no segment of ") and err.count("\n") == 1
+
+
+def test_a_too_short_log_is_named_in_the_users_terms(tmp_path, capsys):
+    short = make_log(tmp_path / "short.csv", [row(k, k) for k in range(43)])
+    out = tmp_path / "o"
+    assert identify_main([str(short), "--out", str(out)]) == 2
+    assert capsys.readouterr().err == (f"error: balance log too short: no segment of {short} is at least --min-segment "
+                                       "1 s long (the longest has 0.215 s): nothing to identify\n")
+    assert not out.exists()
+    yaw = make_log(tmp_path / "y.csv", [row(k, k) for k in range(60)], experiment="yaw")
+    assert identify_main([str(short), str(yaw), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: balance and yaw logs too short: no segment of {short}, {yaw} is at least")
+    assert "(the longest has 0.3 s)" in err and err.count("\n") == 1 and not out.exists()
+
+
+def test_validate_on_too_short_logs_is_bad_input(tmp_path, capsys):
+    models = tmp_path / "models.json"
+    models.write_text('{"Ts": 0.005, "models": {}}')
+    short = make_log(tmp_path / "short.csv", [row(k, k) for k in range(43)])
+    assert main(["validate", str(models), str(short), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: balance log too short") and err.endswith("nothing to validate\n")
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_stuck_counter_is_bad_input_and_says_so(tmp_path, capsys):
+    stuck = make_log(tmp_path / "stuck.csv", [row(7, k) for k in range(400)])
+    out = tmp_path / "o"
+    assert identify_main([str(stuck), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {stuck}: the packet counter (seq) is stuck: all 400 rows have the same seq")
+    assert err.count("\n") == 1 and not out.exists()
+    # also next to a good log: a log of one packet is broken, not merely short
+    good = make_log(tmp_path / "good.csv", [row(k, k) for k in range(400)])
+    assert identify_main([str(good), str(stuck), "--out", str(out)]) == 2
+    assert "stuck" in capsys.readouterr().err and not out.exists()
+    # without '# Ts' the reader already refuses it (no two rows to infer Ts from)
+    no_ts = make_log(tmp_path / "stuck_no_ts.csv", [row(7, k) for k in range(400)], Ts=None)
+    assert identify_main([str(no_ts), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert str(no_ts) in err and "seq" in err and err.count("\n") == 1 and not out.exists()
 
 
 def _not_a_models_json(tmp_path):
