@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import DataError, InputError
 from .estimate import PEMOptions, armax, bj, process_model
 from .models import PolynomialModel, ProcessModel
 from .validate import compare, resid
@@ -223,6 +223,8 @@ def identify(dataset, *, options=None):
 
     def run(key, label, kind, fit, data):
         try:
+            if o.detrend != "none":
+                _check_not_constant(data)  # detrended, it would be reported as a constant 0
             result = fit(data if o.detrend == "none" else data.detrend(o.detrend))
         except InputError as exc:
             raise type(exc)(f"{label} model from {', '.join(files(kind))}: {exc}") from None
@@ -258,6 +260,22 @@ def identify(dataset, *, options=None):
     else:
         skipped += [("yaw", "no yaw logs")]
     return Identification(dataset.Ts, tuple(fitted), tuple(skipped), o, levels)
+
+
+def _check_not_constant(data):
+    """Refuse a signal that is constant in every segment, naming its logged value(s).
+
+    Detrending turns such a signal into zeros, and the estimators' own check (which sees only
+    what they fit) would report it as constant 0 instead of the level the log holds.
+    """
+    for arrays, names in ((data.outputs, data.output_names), (data.inputs, data.input_names)):
+        for j, name in enumerate(names):
+            columns = [a[:, j] for a in arrays if len(a)]
+            if columns and all(np.ptp(c) == 0 for c in columns):
+                levels = sorted({float(c[0]) for c in columns})
+                value = (f"{levels[0]:g}" if len(levels) == 1 else
+                         f"in every segment, at levels from {levels[0]:g} to {levels[-1]:g}")
+                raise DataError(f"signal {name!r} is constant ({value}): nothing to identify")
 
 
 def deviations(data, detrend):

@@ -177,6 +177,20 @@ def test_a_stuck_counter_is_bad_input_and_says_so(tmp_path, capsys):
     assert str(no_ts) in err and "seq" in err and err.count("\n") == 1 and not out.exists()
 
 
+@pytest.mark.parametrize("detrend", ["none", "constant", "linear"])
+def test_a_constant_output_is_reported_with_its_logged_value(tmp_path, capsys, detrend):
+    lines = []
+    for k in range(400):
+        fields = row(k, k).split(",")
+        fields[6] = "0.250000"  # phi_dot
+        lines.append(",".join(fields))
+    log = make_log(tmp_path / "c.csv", lines)
+    assert identify_main([str(log), "--detrend", detrend, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "signal 'phi_dot' is constant (0.25)" in err and err.count("\n") == 1, err
+    assert not (tmp_path / "o").exists()
+
+
 def _not_a_models_json(tmp_path):
     """(argument, what the one line must say) for models arguments that are not a models.json."""
     empty_dir = tmp_path / "empty"
