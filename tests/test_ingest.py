@@ -334,3 +334,152 @@ def test_a_block_of_late_packets_is_not_a_restart(tmp_path):
     lines[230:230] = block
     lg = read_log(make_log(tmp_path / "l.csv", lines), options=ReadOptions(min_segment_s=0.1))
     assert lg.report.counter_restarts == () and lg.report.missing_samples == 0 and len(lg.segments) == 1
+
+
+@pytest.mark.parametrize("lost", [33000, 70000, 140000])
+def test_a_gap_beyond_half_the_counter_range_is_measured_by_the_time_column(tmp_path, lost):
+    """A 33,000-sample gap moves the 16-bit counter back by 32,536 (and 70,000 forward by only
+    4,464): the half-range rule alone reads a restart or 4,463 lost samples.  The time column
+    tells the true gap: every lost sample counted, no restart, the second half placed in time."""
+    ks = list(range(1000)) + [1000 + lost + k for k in range(1000)]
+    lines = [row(k % 65536, k) for k in ks]
+    lg = read_log(make_log(tmp_path / "g.csv", lines), options=ReadOptions(min_segment_s=0.1))
+    r = lg.report
+    assert (r.missing_samples, r.counter_restarts, r.ambiguous_jumps, r.kept) == (lost, (), (), 2000)
+    assert [(s.start, s.length) for s in r.segments] == [(0, 1000), (1000 + lost, 1000)]
+    np.testing.assert_allclose(lg.segments[1].t_start, (1000 + lost) * 0.005, atol=1e-9)
+    assert any(f"a gap of {lost} lost samples" in w for w in r.warnings)
+    check_accounting(r)
+
+
+def test_without_a_time_column_a_long_backward_jump_is_reported_ambiguous(tmp_path):
+    """Without t, a jump back of 32,535 may be a restart or a gap of 33,000 samples: read as a
+    restart (a new segment, nothing invented), and the report says it was ambiguous."""
+    ks = list(range(1000)) + [34000 + k for k in range(1000)]
+    header = "seq,u1,u2,theta1_dot,theta2_dot,phi_dot,psi_dot"
+    lines = [",".join(f for i, f in enumerate(row(k % 65536, k).split(",")) if i != 1) for k in ks]
+    lg = read_log(make_log(tmp_path / "a.csv", lines, header=header), options=ReadOptions(min_segment_s=0.1))
+    r = lg.report
+    restart_line = 3 + 1000 + 1
+    assert (r.counter_restarts, r.ambiguous_jumps, r.missing_samples, r.kept) == ((restart_line,), (restart_line,), 0, 2000)
+    assert [s.length for s in r.segments] == [1000, 1000]
+    assert any("ambiguous" in w and "33000 lost samples" in w for w in r.warnings)
+    assert read_log(make_log(tmp_path / "b.csv", [row(k % 65536, k) for k in ks]),
+                    options=ReadOptions(min_segment_s=0.1)).report.ambiguous_jumps == ()  # t tells
+    check_accounting(r)
+
+
+def test_metadata_given_twice_with_another_value_is_an_error(tmp_path):
+    lines = [row(k, k) for k in range(50)]
+    p = make_log(tmp_path / "a.csv", lines, extra_meta=[("Ts", "0.01")])
+    with pytest.raises(LogFormatError, match=r"metadata 'Ts' is given twice with different values \('0.005' on line 1, '0.01'\)"):
+        read_log(p, options=OPT)
+    same = make_log(tmp_path / "b.csv", lines, extra_meta=[("Ts", "0.005")])  # the same value again is fine
+    assert read_log(same, options=OPT).report.kept == 50
+
+
+def test_a_number_beyond_the_float_range_is_not_finite_rather_than_unparsable(tmp_path):
+    lines = [row(k, k) for k in range(50)]
+    f = lines[20].split(",")
+    f[4] = "1e309"
+    lines[20] = ",".join(f)
+    f = lines[30].split(",")
+    f[4] = "1.2.3"
+    lines[30] = ",".join(f)
+    r = read_log(make_log(tmp_path / "a.csv", lines), options=OPT).report
+    assert [(c.line, c.reason.split(" (")[0]) for c in r.corrupt_lines] == [(24, "not finite"), (34, "unparsable number")]
+    check_accounting(r)
+
+
+def _hostile_variants(tmp_path):
+    """A sample log with link faults, and the same bytes as other tools write them."""
+    from pathlib import Path
+
+    raw = (Path(__file__).parents[1] / "data" / "nxtway_gs_balance_seed1.csv").read_bytes()
+    lines = raw.split(b"\n")
+    lines[40] = lines[40][:10] + b"\xe9" + lines[40][10:]  # a Latin-1 byte in a data line
+    lines[2] = b"# robot: Jos\xc3\xa9"  # UTF-8 metadata
+    variants = {
+        "lf": b"\n".join(lines),
+        "crlf_bom": b"\xef\xbb\xbf" + b"\r\n".join(lines),
+        "cr": b"\r".join(lines),
+        "no_final_break": b"\n".join(lines).rstrip(b"\n"),
+        "blank_tail": b"\n".join(lines) + b"\n\n \n\t\n",
+    }
+    out = {}
+    for name, data in variants.items():
+        p = tmp_path / f"{name}.csv"
+        p.write_bytes(data)
+        out[name] = p
+    return out
+
+
+def test_chunked_parsing_gives_the_same_log_at_any_chunk_size(tmp_path, monkeypatch):
+    """The reader decodes and parses a file in chunks (a log has millions of rows); where the
+    chunks end must not change a single count, line number or value."""
+    from sysid.io import parse
+
+    for name, path in _hostile_variants(tmp_path).items():
+        ref = read_log(path)
+        for size in (61, 4096):
+            monkeypatch.setattr(parse, "_CHUNK", size)
+            got = read_log(path)
+            monkeypatch.undo()
+            assert got.report.to_dict() == ref.report.to_dict(), (name, size)
+            for a, b in zip(ref.segments, got.segments):
+                for key in a.signals:
+                    np.testing.assert_array_equal(a.signals[key], b.signals[key])
+        r = ref.report
+        assert r.metadata["robot"] == "José" and r.encoding == "utf-8", name
+        assert any(c.line == 41 and "0xe9" in c.reason for c in r.corrupt_lines), name
+
+
+def test_line_variants_of_one_log_read_the_same(tmp_path):
+    """LF, CRLF with a byte-order mark, CR only, no final line break, trailing blank lines: the
+    same rows, line numbers and counts."""
+    logs = {name: read_log(p).report.to_dict() for name, p in _hostile_variants(tmp_path).items()}
+    ref = {k: v for k, v in logs.pop("lf").items() if k != "path"}
+    for name, rep in logs.items():
+        assert {k: v for k, v in rep.items() if k != "path"} == ref, name
+
+
+def _unwrap_reference(seq):
+    """The ordering rule row by row: unwrap against the highest key so far."""
+    out, ref = [], None
+    for k in seq:
+        key = k if ref is None else ref + ((k - ref + 32768) % 65536 - 32768)
+        out.append(key)
+        ref = key if ref is None else max(ref, key)
+    return out
+
+
+def _lis(values):
+    import bisect
+
+    tails = []
+    for v in values:
+        j = bisect.bisect_left(tails, v)
+        tails[j:j + 1] = [v]
+    return len(tails)
+
+
+def test_vectorised_ordering_matches_the_rule_row_by_row():
+    """_unwrap against the sequential rule, _out_of_place against n - LIS, on random counter
+    sequences with wraps, late and early packets, duplicates and jumps of half the range."""
+    from sysid.io.logs import _out_of_place, _unwrap
+
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        n = int(rng.integers(2, 400))
+        k = np.arange(n) + int(rng.integers(0, 65536))
+        for _ in range(int(rng.integers(0, 6))):  # packets out of place
+            i, j = rng.integers(0, n, size=2)
+            k[[i, j]] = k[[j, i]] if rng.random() < 0.5 else k[[i, i]]
+        if rng.random() < 0.3:  # a jump of about half the range
+            k[int(rng.integers(0, n)):] += int(rng.integers(30000, 36000))
+        seq = k % 65536
+        assert _unwrap(seq).tolist() == _unwrap_reference(seq.tolist()), trial
+        arrival = np.asarray(list(dict.fromkeys(_unwrap_reference(seq.tolist()))))
+        assert _out_of_place(arrival) == len(arrival) - _lis(arrival.tolist()), trial
+        perm = rng.permutation(n)
+        assert _out_of_place(perm) == n - _lis(perm.tolist())

@@ -80,35 +80,99 @@ class ReadOptions:
             raise OptionError(f"max_fill must be a positive integer, got {self.max_fill!r}")
 
 
-def _counter_restarts(seq, *, t=None, confirm=10, far=1000):
-    """Row indices (file order) where the packet counter restarted.
+@dataclass(frozen=True)
+class _Break:
+    """A place (row index, file order) where the packet counter does not count on.
+
+    ``step`` is the number of sample periods from the row before to this one when the time
+    column tells it (a gap of more than half the counter range), or ``None`` for a restart (the
+    rows from here on follow the earlier ones in file order, as a new segment).  ``ambiguous``:
+    without a time column, a restart and a gap of ``alternative`` lost samples look the same.
+    """
+
+    index: int
+    step: int | None
+    ambiguous: bool = False
+    alternative: int = 0
+
+
+def _counter_breaks(seq, *, t=None, Ts=None, confirm=10, far=1000):
+    """Counter restarts and gaps beyond half the counter range, in file order.
 
     A restart is a backward jump that the following rows confirm: at least ``confirm`` rows
     after it count on from the new value (steps of 1 to 3, for lost packets), and either the
     jump goes back more than ``far`` packets (no link delays a packet by seconds), or it lands
-    on counters already seen since the last restart (a reboot counting 0, 1, ... again), or the
+    on counters already seen since the last restart, within half a counter range (a reboot
+    counting 0, 1, ... again), or the
     time column goes on forward across it (a block of late packets carries its old, earlier,
     time stamps).
+
+    With a time column (``t`` in seconds, sampling interval ``Ts``), a confirmed jump (backward,
+    or forward by any amount) whose time step is a whole number of periods that agrees with the
+    counter modulo its range is a gap of that many periods: the counter wrapped during it (a
+    33,000-sample gap reads as a jump back of 32,536).  Without one, a restart could as well be
+    such a gap; it is read as a restart and flagged ``ambiguous``.
     """
-    s = np.asarray(seq, dtype=np.int64)
+    s = np.asarray(seq)
+    n = len(s)
+    half = SEQ_MODULUS // 2
+    if n < confirm + 2:
+        return []
+    fwd = np.diff(s)
+    fwd %= SEQ_MODULUS  # fwd[i - 1]: counter step from row i - 1 to row i
+    cand = np.flatnonzero((fwd >= half) & (fwd < SEQ_MODULUS - 8))  # back further than a late packet goes
+    if t is not None:
+        # the counter wrapped during a long gap: the time step is more than half a range off it
+        off = np.diff(np.asarray(t, dtype=float))
+        off /= Ts
+        off -= fwd
+        np.abs(off, out=off)
+        cand = np.union1d(cand, np.flatnonzero(off > half))
+        del off
     out = []
     start = 0
-    half = SEQ_MODULUS // 2
-    steps_all = (s[1:] - s[:-1]) % SEQ_MODULUS
-    backward = np.flatnonzero((steps_all >= half) & (SEQ_MODULUS - steps_all > 8)) + 1  # beyond out-of-order
-    for i in backward.tolist():
-        if i >= len(s) - confirm:
+    for i in (cand + 1).tolist():
+        if i > n - 1 - confirm:
             break
-        back = SEQ_MODULUS - int(steps_all[i - 1])
-        steps = (s[i + 1 : i + 1 + confirm] - s[i : i + confirm]) % SEQ_MODULUS
+        steps = fwd[i : i + confirm]
         if not np.all((steps >= 1) & (steps <= 3)):
-            continue
-        seen = set(s[start:i].tolist())
-        collides = sum(int(k) in seen for k in s[i : i + confirm]) >= confirm // 2
+            continue  # the rows after it do not count on from the new value
+        d = int(fwd[i - 1])
+        if t is not None:
+            periods = (float(t[i]) - float(t[i - 1])) / Ts
+            k = round((periods - d) / SEQ_MODULUS)
+            step = d + k * SEQ_MODULUS
+            if k >= 0 and step >= half and abs(periods - step) <= max(2.0, 0.02 * abs(periods)):
+                out.append(_Break(i, step))  # a long gap the time stamps measure
+                continue
+            if not half <= d < SEQ_MODULUS - 8:
+                continue  # a late packet, or a forward step the time stamps agree with
+        back = SEQ_MODULUS - d
+        recent = s[max(start, i - half) : i]  # counters of the current wrap cycle
+        collides = int(np.isin(s[i : i + confirm], recent).sum()) >= confirm // 2
         time_on = t is not None and t[i] > t[i - 1]
         if back > far or collides or time_on:
-            out.append(i)
+            out.append(_Break(i, None, ambiguous=t is None, alternative=d - 1))
             start = i
+    return out
+
+
+def _break_warnings(breaks, seq, lines):
+    """The report's warnings for counter restarts and long gaps."""
+    out = []
+    restarts = [br for br in breaks if br.step is None]
+    if restarts:
+        out.append(f"the packet counter restarted at line(s) {', '.join(str(int(lines[br.index])) for br in restarts)} "
+                   "(a reboot of the robot?): the packets after each restart follow in file order as a new segment")
+    for br in breaks:
+        i = br.index
+        if br.step is not None:
+            out.append(f"line {int(lines[i])}: the counter jumps from {int(seq[i - 1])} to {int(seq[i])} and the time "
+                       f"column by {br.step} periods: a gap of {br.step - 1} lost samples (the counter wrapped)")
+        elif br.ambiguous:
+            out.append(f"line {int(lines[i])}: the counter jumps back from {int(seq[i - 1])} to {int(seq[i])}; read "
+                       f"as a restart, but it may be a gap of {br.alternative} lost samples (ambiguous: the log "
+                       "has no t column to tell)")
     return out
 
 
@@ -124,7 +188,7 @@ def _lone_counters(seq, *, t=None, far=8):
     neighbours (an early packet carries its own, later, time), and the neighbours may then be
     up to four apart (a lost or swapped packet next to the corrupted one).
     """
-    s = np.asarray(seq, dtype=np.int64)
+    s = np.asarray(seq)
     out = np.zeros(len(s), dtype=bool)
     if len(s) < 3:
         return out
@@ -145,7 +209,12 @@ def _lone_counters(seq, *, t=None, far=8):
         return ok and b - a <= skip <= b - a + 2 and t[a] < t[i] < t[b]
 
     # first pass vectorised (a log has millions of rows), then each suspect on its own
-    near = (dist(s[1:-1] - s[:-2]) > far) & (dist(s[2:] - s[1:-1]) > far)
+    jump = np.diff(s)
+    jump %= SEQ_MODULUS
+    np.minimum(jump, SEQ_MODULUS - jump, out=jump)
+    jump = jump > far  # the counter moves further than reordering does between these two rows
+    near = jump[:-1] & jump[1:]
+    del jump
     suspects = [i for i in (np.flatnonzero(near) + 1).tolist() if lone(i, i - 1, i + 1)]
     # a real row between two corrupted counters looks lone too: judge every suspect against its
     # nearest neighbours that are not suspects
@@ -161,53 +230,109 @@ def _lone_counters(seq, *, t=None, far=8):
     return out
 
 
-def _order(keys, values, lines, *, unwrap):
+def _unwrap(seq):
+    """Unwrap 16-bit counters against the highest counter seen so far.
+
+    Counter ``k`` arriving after the highest key ``ref`` becomes ``ref + d`` with ``d`` the
+    step ``k - ref`` wrapped into ``[-half, half)``: wraps 65535 -> 0 count on and late packets
+    fall back into place.  Computed by unwrapping against the previous row, then correcting
+    against the running maximum until the two agree (they do at once unless a packet is more
+    than half the range out of place).
+    """
+    s = np.asarray(seq, dtype=np.int64)
+    half = SEQ_MODULUS // 2
+
+    def wrap(d):  # in place, into [-half, half)
+        d += half
+        d %= SEQ_MODULUS
+        d -= half
+        return d
+
+    keys = np.empty(len(s), dtype=np.int64)
+    keys[0] = s[0]
+    np.cumsum(wrap(np.diff(s)), out=keys[1:])
+    keys[1:] += s[0]
+    for _ in range(50):
+        ref = np.maximum.accumulate(keys[:-1])
+        step = wrap(s[1:] - ref)
+        step += ref
+        del ref
+        if np.array_equal(step, keys[1:]):
+            return keys
+        keys[1:] = step
+    out, ref = [int(s[0])], int(s[0])  # pathological orderings: the rule row by row
+    for k in s[1:].tolist():
+        key = ref + ((k - ref + half) % SEQ_MODULUS - half)
+        out.append(key)
+        ref = max(ref, key)
+    return np.asarray(out, dtype=np.int64)
+
+
+def _order(keys, values, rows, lines, *, unwrap):
     """Place rows by packet counter (``unwrap=True``) or time stamp.
 
-    Returns the sorted keys, their rows, the duplicate count, the line
-    numbers of conflicting copies and the number of packets out of place.
+    ``keys[i]`` belongs to table row ``rows[i]`` (of ``values``; ``lines``: the table's line numbers).  A second
+    row with a key already seen is a duplicate (same values as the first copy: dropped and
+    counted) or a conflict (other values: the first copy is kept, the later one reported).
+
+    Returns the sorted keys, the positions (into ``keys``) of their rows, the duplicate count,
+    the line numbers of conflicting copies, the number of packets out of place and the
+    (unwrapped) key of the last row.
     """
-    half = SEQ_MODULUS // 2
-    seen = {}
-    dup = 0
-    conflicts = []
-    ref = None
-    for i, k in enumerate(keys):
-        if unwrap:
-            if ref is None:
-                key = int(k)
-            else:
-                d = (int(k) - ref) % SEQ_MODULUS
-                key = ref + (d - SEQ_MODULUS if d >= half else d)
-        else:
-            key = float(k)
-        j = seen.get(key)
-        if j is not None:
-            if np.array_equal(values[j], values[i]):
-                dup += 1
-            else:
-                conflicts.append(int(lines[i]))
-            continue
-        seen[key] = i
-        ref = key if ref is None else max(ref, key)
-    order = sorted(seen)
-    rows = np.fromiter((seen[k] for k in order), dtype=np.int64, count=len(order))
-    reordered = _out_of_place(list(seen))
-    return np.asarray(order), rows, dup, conflicts, reordered
+    k = _unwrap(keys) if unwrap else np.asarray(keys, dtype=float)
+    perm = np.argsort(k, kind="stable")  # equal keys stay in file order: the first copy first
+    ks = k[perm]
+    first = np.ones(len(k), dtype=bool)
+    np.not_equal(ks[1:], ks[:-1], out=first[1:])
+    dup, conflicts = 0, []
+    if not first.all():
+        later_pos = np.flatnonzero(~first)
+        starts = np.flatnonzero(first)
+        owner_pos = starts[np.searchsorted(starts, later_pos, side="right") - 1]  # the first copy of each key
+        del starts
+        later, own = perm[later_pos], perm[owner_pos]
+        same = np.all(values[rows[later]] == values[rows[own]], axis=1)
+        dup, conflicts = int(same.sum()), np.sort(lines[rows[later[~same]]]).tolist()
+    if first.all():  # no second copies: nothing to select (a log has millions of rows)
+        kept, sorted_keys, arrival = perm, ks, k
+    else:
+        kept, sorted_keys = perm[first], ks[first]
+        del perm, ks
+        in_file = np.zeros(len(k), dtype=bool)
+        in_file[kept] = True
+        arrival = k[in_file]  # the kept packets' keys in arrival order
+    return sorted_keys, kept, dup, conflicts, _out_of_place(arrival), k[-1]
 
 
 def _out_of_place(arrival):
     """The number of packets that arrived out of place: how many must be moved to sort the
     arrival order, i.e. the count less the longest increasing subsequence (one packet that
-    arrives 100 rows early is one packet out of place, not 100)."""
-    tails = []
-    for k in arrival:
-        j = bisect.bisect_left(tails, k)
-        if j == len(tails):
-            tails.append(k)
-        else:
-            tails[j] = k
-    return len(arrival) - len(tails)
+    arrives 100 rows early is one packet out of place, not 100).
+
+    The arrival order splits into blocks wherever everything before is smaller than everything
+    after; the longest increasing subsequence is the sum over the blocks, and only the few
+    blocks longer than one packet need the O(n log n) search.
+    """
+    a = np.asarray(arrival)
+    n = len(a)
+    if n < 2 or np.all(a[1:] > a[:-1]):
+        return 0
+    low = np.minimum.accumulate(a[::-1])[::-1]  # the smallest key from here on
+    cut = np.ones(n + 1, dtype=bool)  # cut[j]: everything before row j is below everything after
+    np.less(np.maximum.accumulate(a)[:-1], low[1:], out=cut[1:-1])
+    del low
+    lis = int(np.count_nonzero(cut[:-1] & cut[1:]))  # blocks of one packet
+    for s0 in np.flatnonzero(cut[:-1] & ~cut[1:]).tolist():  # the few longer blocks
+        m = int(np.argmax(cut[s0 + 1 :])) + 1
+        tails = []
+        for v in a[s0 : s0 + m].tolist():
+            j = bisect.bisect_left(tails, v)
+            if j == len(tails):
+                tails.append(v)
+            else:
+                tails[j] = v
+        lis += len(tails)
+    return n - lis
 
 
 def _gap_index(steps, options):
@@ -238,68 +363,91 @@ def _fill(pos, X):
 
 
 def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts_in, jitter,
-           signal_cols, transforms, units, experiment, metadata, options, sampling, warnings, corrupt, epochs=()):
+           signal_cols, transforms, units, experiment, metadata, options, sampling, warnings, corrupt, breaks=()):
     """Shared back end: order, split, fill, resample, derive, and report.
 
-    ``epochs``: indices into the kept rows where the packet counter restarted; each epoch is
-    ordered on its own, follows the previous one in file order and starts a new segment.
+    ``breaks``: the :class:`_Break` es of the packet counter (indices into the kept rows); each
+    epoch between them is ordered on its own and starts a new segment, after a gap the time
+    stamps measured or, after a restart, right after the previous epoch in file order.
     """
-    values = table.values[keep_rows]
-    lines = table.line_numbers[keep_rows]
-    cuts = [0, *epochs, len(order_keys)]
-    parts = [_order(order_keys[a:b], values[a:b], lines[a:b], unwrap=unwrap) for a, b in zip(cuts[:-1], cuts[1:])]
+    values = table.values  # never copied whole: a log has millions of rows
+    lines = table.line_numbers
+    cuts = [0, *(br.index for br in breaks), len(order_keys)]
+    steps_at = [None, *(br.step for br in breaks)]
     key_parts, row_parts, forced = [], [], []
-    next_key, n_rows = None, 0
-    for (k, r, _, _, _), a in zip(parts, cuts[:-1]):
-        if next_key is not None:
-            k = k - k[0] + next_key  # this epoch follows the previous one in file order
-            forced.append(n_rows - 1)
-        key_parts.append(k)
+    dup, conflicts, reordered = 0, [], 0
+    last, top, n_rows = None, None, 0
+    for a, b, step in zip(cuts[:-1], cuts[1:], steps_at):
+        k, r, d, c, moved, k_last = _order(order_keys[a:b], values, keep_rows[a:b], lines, unwrap=unwrap)
+        shift = 0
+        if top is not None:
+            first_key = int(order_keys[a])  # the epoch's first row, in its own unwrapped keys
+            if step is not None and last + step - first_key + k[0] > top:
+                shift = last + step - first_key  # after a gap the time stamps measured
+            else:
+                shift = top + 1 - k[0]  # a restart: right after the previous epoch, in file order
+                forced.append(n_rows - 1)
+        key_parts.append(k + shift)
         row_parts.append(r + a)
-        next_key = k[-1] + 1
+        last, top = k_last + shift, k[-1] + shift
         n_rows += len(r)
+        dup, conflicts, reordered = dup + d, conflicts + c, reordered + moved
     keys, rows = np.concatenate(key_parts), np.concatenate(row_parts)
-    dup = sum(p[2] for p in parts)
-    conflicts = [c for p in parts for c in p[3]]
-    reordered = sum(p[4] for p in parts)
-    values = values[rows]
-    kept = len(rows)
-    if unwrap:
-        pos = keys - keys[0]
-        times = pos * Ts_in
-    else:
-        times = keys  # seconds from the file's first row
-        dts = np.diff(times)
-        pos = np.concatenate(([0], np.cumsum(np.maximum(np.rint(dts / Ts_in), 1)))).astype(np.int64)
-    steps = np.diff(pos)
-    missing, filled, breaks = _gap_index(steps, options)
-    if forced:
-        breaks = np.union1d(breaks, np.asarray(forced, dtype=np.int64))
-    plan = plan_rate(Ts_in, options.Ts, jitter_std=jitter)
-    bounds = np.concatenate(([0], breaks + 1, [kept]))
+    del key_parts, row_parts
+    restart_lines = tuple(int(lines[keep_rows[br.index]]) for br in breaks if br.step is None)
+    ambiguous_lines = tuple(int(lines[keep_rows[br.index]]) for br in breaks if br.ambiguous)
+    idx = keep_rows[rows]  # table rows, in sample order
+    del rows
+    kept = len(idx)
     cols = [table.columns.index(c) for c in signal_cols]
     names = list(transforms)
     extra = [c for c in table.columns if c not in signal_cols and c not in names and c not in ("seq",)]
     extra_idx = [table.columns.index(c) for c in extra]
+    for c in sorted(set(cols + extra_idx)):  # in place: the table's columns in sample order (a log has millions of rows)
+        values[:kept, c] = values[idx, c]
+    del idx
+    if unwrap:
+        pos = keys - keys[0]
+        times = None
+    else:
+        times = keys  # seconds from the file's first row
+        dts = np.diff(times)
+        pos = np.concatenate(([0], np.cumsum(np.maximum(np.rint(dts / Ts_in), 1)))).astype(np.int64)
+        del dts
+    del keys
+    missing, filled, gaps = _gap_index(np.diff(pos), options)
+    if forced:
+        gaps = np.union1d(gaps, np.asarray(forced, dtype=np.int64))
+    plan = plan_rate(Ts_in, options.Ts, jitter_std=jitter)
+    bounds = np.concatenate(([0], gaps + 1, [kept]))
+    funcs = list(transforms.values()) + [None] * len(extra)  # None: the logged values as they are
     infos, segments = [], []
     min_len = options.min_segment_s / options.Ts
     for a, b in zip(bounds[:-1], bounds[1:]):
         p = pos[a:b]
-        X = np.column_stack([f(values[a:b, c]) for f, c in zip(transforms.values(), cols)] +
-                            [values[a:b, c] for c in extra_idx]) if b > a else np.empty((0, 0))
-        if unwrap or plan.interpolate is False:
-            full, Xf = _fill(p, X)
-            tt = full * Ts_in if unwrap else np.interp(full, p, times[a:b])
+        if plan.identity and p[-1] - p[0] == b - a - 1:
+            # a gap-free segment at the target rate: its signals are (views of) the table's columns
+            sig = {n: values[a:b, c] if f is None else f(values[a:b, c])
+                   for n, f, c in zip(names + extra, funcs, cols + extra_idx)}
+            full, tt0, n_out = p, float(times[a] if times is not None else p[0] * Ts_in), b - a
         else:
-            # time-stamped log: interpolation onto the grid fills small gaps itself
-            full = np.arange(p[0], p[-1] + 1)
-            Xf, tt = X, times[a:b]
-        Y = to_target_rate(tt, Xf, plan)
-        n_out = Y.shape[0]
+            X = np.empty((b - a, len(funcs)))
+            for j, (f, c) in enumerate(zip(funcs, cols + extra_idx)):
+                col = values[a:b, c]
+                X[:, j] = col if f is None else f(col)
+            if unwrap or plan.interpolate is False:
+                full, Xf = _fill(p, X)
+                tt = full * Ts_in if unwrap else np.interp(full, p, times[a:b])
+            else:
+                # time-stamped log: interpolation onto the grid fills small gaps itself
+                full = np.arange(p[0], p[-1] + 1)
+                Xf, tt = X, times[a:b]
+            Y = to_target_rate(tt, Xf, plan)
+            sig = {n: Y[:, i] for i, n in enumerate(names + extra)}
+            tt0, n_out = float(tt[0]), Y.shape[0]
         used = n_out >= min_len and n_out >= 2
-        info = SegmentInfo(int(p[0]), int(len(full)), bool(used), int(n_out), float(tt[0]))
+        info = SegmentInfo(int(p[0]), int(len(full)), bool(used), int(n_out), tt0)
         infos.append(info)
-        sig = {n: Y[:, i] for i, n in enumerate(names + extra)}
         sig.update(derive(sig, options.Ts))
         for arr in sig.values():
             arr.setflags(write=False)
@@ -319,7 +467,8 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
         conflict_lines=tuple(conflicts),
         reordered=reordered,
         corrupt_lines=tuple(sorted(corrupt, key=lambda c: c.line)),
-        counter_restarts=tuple(int(lines[i]) for i in epochs),
+        counter_restarts=restart_lines,
+        ambiguous_jumps=ambiguous_lines,
         outside_window=lines_outside,
         filled_samples=filled,
         segments=tuple(infos),
@@ -349,6 +498,14 @@ def _sampling_from_time(path, t, what):
     return med, float(normal.std()) if len(normal) > 1 else 0.0
 
 
+def _time_per_period(counters, t):
+    """The time column's step per counter step, over consecutive rows that count forward."""
+    ds = np.diff(counters)
+    ds %= SEQ_MODULUS
+    ok = (ds > 0) & (ds < SEQ_MODULUS // 2)
+    return np.diff(t)[ok] / ds[ok]
+
+
 def _read_canonical(path, options):
     table = parse_csv(path, required=("seq",) + CANONICAL_SIGNALS)
     meta = dict(table.metadata)
@@ -363,22 +520,24 @@ def _read_canonical(path, options):
     bad_seq = (seq != np.floor(seq)) | (seq < 0) | (seq >= SEQ_MODULUS)
     corrupt = list(table.corrupt)
     corrupt += [CorruptLine(int(n), "seq is not an integer in 0..65535") for n in table.line_numbers[bad_seq]]
-    keep = np.flatnonzero(~bad_seq)
+    keep = np.flatnonzero(~bad_seq).astype(np.int32)
+    del bad_seq
     if len(keep) == 0:
         raise LogFormatError(path, "every data row is corrupt (no valid seq)")
-    lone = _lone_counters(seq[keep], t=table.column("t")[keep] if "t" in table.columns else None)
-    for i in np.flatnonzero(lone):
-        corrupt.append(CorruptLine(int(table.line_numbers[keep[i]]),
-                                   f"seq {int(seq[keep[i]])} disagrees with both neighbours ({int(seq[keep[i - 1]])}, "
-                                   f"{int(seq[keep[i + 1]])}): a corrupted counter"))
-    keep = keep[~lone]
-    restarts = _counter_restarts(seq[keep], t=table.column("t")[keep] if "t" in table.columns else None)
-    warnings = []
-    if restarts:
-        warnings.append(f"the packet counter restarted at line(s) {', '.join(str(int(table.line_numbers[keep[i]])) for i in restarts)} "
-                        "(a reboot of the robot?): the packets after each restart follow in file order as a new segment")
-    sampling = {}
     has_t = "t" in table.columns
+    counters = seq[keep].astype(np.int32)  # 0..65535; narrow arrays: a log has millions of rows
+    lone = _lone_counters(counters, t=table.column("t")[keep] if has_t else None)
+    if lone.any():
+        for i in np.flatnonzero(lone):
+            corrupt.append(CorruptLine(int(table.line_numbers[keep[i]]),
+                                       f"seq {int(counters[i])} disagrees with both neighbours ({int(counters[i - 1])}, "
+                                       f"{int(counters[i + 1])}): a corrupted counter"))
+        keep, counters = keep[~lone], counters[~lone]
+    del lone
+    warnings = []
+    sampling = {}
+    t = table.column("t")[keep] if has_t else None
+    per = _time_per_period(counters, t) if has_t else None  # seconds per counter step
     if "Ts" in meta:
         try:
             Ts_in = float(meta["Ts"])
@@ -389,12 +548,9 @@ def _read_canonical(path, options):
                                        f"{TS_RANGE[1]:g} s, got {meta['Ts']!r}")
         sampling["source"] = "metadata Ts"
     elif has_t:
-        s, t = seq[keep], table.column("t")[keep]
-        ds = np.diff(s) % SEQ_MODULUS
-        ok = ds > 0
-        if not np.any(ok):
+        if len(per) == 0:
             raise LogFormatError(path, "cannot infer Ts: no two rows with distinct seq")
-        Ts_in = float(np.median(np.diff(t)[ok] / ds[ok]))
+        Ts_in = float(np.median(per))
         if not Ts_in > 0:
             raise LogFormatError(path, "column 't' does not increase", column="t")
         if not TS_RANGE[0] <= Ts_in <= TS_RANGE[1]:
@@ -404,32 +560,29 @@ def _read_canonical(path, options):
     else:
         raise LogFormatError(path, "no Ts: give a '# Ts: <seconds>' metadata line or a 't' column")
     sampling["Ts_in"] = Ts_in
-    if has_t:
-        s, t = seq[keep], table.column("t")[keep]
-        ds = np.diff(s) % SEQ_MODULUS
-        ok = (ds > 0) & (ds < SEQ_MODULUS // 2)
-        if np.any(ok):
-            per = np.diff(t)[ok] / ds[ok]
-            sampling["t_median_dt"] = float(np.median(per))
-            sampling["t_jitter_std"] = float(per.std())
-            rel = abs(sampling["t_median_dt"] - Ts_in) / Ts_in
-            sampling["ok"] = bool(rel < 0.01)
-            if rel >= 0.01:
-                warnings.append(
-                    f"time column gives a median step of {sampling['t_median_dt']:g} s but Ts is {Ts_in:g} s"
-                )
+    if has_t and len(per):
+        sampling["t_median_dt"] = float(np.median(per))
+        sampling["t_jitter_std"] = float(per.std())
+        rel = abs(sampling["t_median_dt"] - Ts_in) / Ts_in
+        sampling["ok"] = bool(rel < 0.01)
+        if rel >= 0.01:
+            warnings.append(f"time column gives a median step of {sampling['t_median_dt']:g} s but Ts is {Ts_in:g} s")
+    del per
+    breaks = _counter_breaks(counters, t=t, Ts=sampling.get("t_median_dt", Ts_in))
+    del t
+    warnings += _break_warnings(breaks, counters, table.line_numbers[keep])
     meta_out = {k: v for k, v in meta.items()}
-    ident = {s: (lambda x: x) for s in CANONICAL_SIGNALS}
+    ident = {s: None for s in CANONICAL_SIGNALS}
     units = {}
     for s in CANONICAL_SIGNALS:
         if f"unit_{s}" in meta:
             units[s] = meta[f"unit_{s}"]
     return _build(
         path, "canonical", table, keep, 0,
-        order_keys=seq[keep], unwrap=True, Ts_in=Ts_in, jitter=0.0,
+        order_keys=counters, unwrap=True, Ts_in=Ts_in, jitter=0.0,
         signal_cols=list(CANONICAL_SIGNALS), transforms=ident, units=units,
         experiment=experiment, metadata=meta_out, options=options, sampling=sampling,
-        warnings=warnings, corrupt=corrupt, epochs=restarts,
+        warnings=warnings, corrupt=corrupt, breaks=breaks,
     )
 
 

@@ -7,6 +7,7 @@ a :class:`CorruptLine` with the reason.
 
 from __future__ import annotations
 
+import codecs
 import csv
 import io
 import re
@@ -24,6 +25,10 @@ _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\-\[\]/ ]*$")
 _META = re.compile(r"^#\s*([^:]+?)\s*:\s*(.*?)\s*$")
 # characters allowed in a numeric data line
 _CLEAN = re.compile(r"^[0-9eE+\-., \t]*$")  # only space and tab: \s would let \v, \f, \x1c, \x85 ... through
+_CLEAN_BLOCK = re.compile(r"[0-9eE+\-., \t\n]*")  # a whole chunk of clean lines
+_UTF8_MULTIBYTE = re.compile(rb"[\xc2-\xdf][\x80-\xbf]|[\xe0-\xef][\x80-\xbf]{2}|[\xf0-\xf4][\x80-\xbf]{3}")
+_BLANK_BYTES = b" \t\r\n\x0b\x0c\x1c\x1d\x1e\x1f"
+_CHUNK = 1 << 20  # bytes decoded and parsed at a time
 
 
 @dataclass(frozen=True)
@@ -61,7 +66,7 @@ class ParsedTable:
     header_line : int
         1-based line number of the header.
     values : ndarray, shape (n_rows, n_columns)
-        Parsed data rows, in file order.
+        Parsed data rows, in file order (Fortran order: each column is contiguous).
     line_numbers : ndarray of int, shape (n_rows,)
         1-based line number of every row of ``values``.
     corrupt : tuple of CorruptLine
@@ -85,34 +90,103 @@ class ParsedTable:
         return self.values[:, self.columns.index(name)]
 
 
-def _decode(path, raw):
-    if not raw.strip():
-        raise LogFormatError(path, "file is empty")
-    head = raw[:4096]
+@dataclass(frozen=True)
+class _Scan:
+    """What a first pass over the file's bytes tells: how to decode it and where its lines are."""
+
+    encoding: str
+    errors: str
+    sep: bytes  # the line break: b"\n" (also for \r\n), or b"\r" in a file that uses it throughout
+    end: int  # bytes up to the last one that is not blank (trailing blank lines end the file)
+    breaks: int  # line breaks before ``end``
+
+
+def _scan(path, fh):
+    """Read the file once in chunks: binary or text, encoding, line break, trailing blanks.
+
+    ASCII and valid UTF-8 decode strictly.  A file that is mostly UTF-8 (a byte-order mark, or
+    valid multi-byte characters elsewhere) but holds a few bad bytes decodes with surrogates, so
+    its UTF-8 metadata stay intact and only the lines holding a bad byte become corrupt; a file
+    with no valid UTF-8 beyond ASCII is Latin-1.
+    """
+    head = fh.read(4096)
     control = sum(1 for b in head if b < 9 or 13 < b < 32 or b == 127)
     if b"\x00" in head or control > 0.05 * len(head):
         raise LogFormatError(
             path, "file is binary, not a CSV text log (found NUL or control bytes in the first 4 KiB)"
         )
-    try:
-        return raw.decode("utf-8"), "utf-8"
-    except UnicodeDecodeError:
-        pass
-    # mostly UTF-8 (a byte-order mark, or other lines with valid multi-byte characters) but a few
-    # bad bytes: decode per byte with surrogates, so the UTF-8 metadata stay intact and only the
-    # lines holding a bad byte become corrupt; a file with no valid UTF-8 beyond ASCII is Latin-1
-    valid_utf8 = False
-    for ln in raw.split(b"\n"):
-        if any(b >= 0x80 for b in ln):
-            try:
-                ln.decode("utf-8")
-                valid_utf8 = True
-                break
-            except UnicodeDecodeError:
-                continue
-    if raw.startswith(b"\xef\xbb\xbf") or valid_utf8:
-        return raw.decode("utf-8", errors="surrogateescape"), "utf-8"
-    return raw.decode("latin-1"), "latin-1"
+    fh.seek(0)
+    ascii_only, utf8, multibyte = True, True, head.startswith(b"\xef\xbb\xbf")
+    decoder = codecs.getincrementaldecoder("utf-8")()
+    n_lf = n_cr = 0
+    offset, end = 0, 0
+    lf_end = cr_end = 0  # line breaks up to the last non-blank byte
+    while True:
+        block = fh.read(_CHUNK)
+        if not block:
+            break
+        if ascii_only and not block.isascii():
+            ascii_only = False
+        if not ascii_only:
+            if utf8:
+                try:
+                    decoder.decode(block)
+                except UnicodeDecodeError:
+                    utf8 = False
+            multibyte = multibyte or _UTF8_MULTIBYTE.search(block) is not None
+        n_lf += block.count(b"\n")
+        n_cr += block.count(b"\r")
+        content = len(block.rstrip(_BLANK_BYTES))
+        if content:
+            end = offset + content
+            lf_end = n_lf - block.count(b"\n", content)
+            cr_end = n_cr - block.count(b"\r", content)
+        offset += len(block)
+    if end == 0:
+        raise LogFormatError(path, "file is empty")
+    if utf8 and not ascii_only:
+        try:
+            decoder.decode(b"", final=True)
+        except UnicodeDecodeError:
+            utf8 = False
+    if ascii_only or utf8:
+        encoding, errors = "utf-8", "strict"
+    elif multibyte:
+        encoding, errors = "utf-8", "surrogateescape"
+    else:
+        encoding, errors = "latin-1", "strict"
+    sep, breaks = (b"\n", lf_end) if n_lf else (b"\r", cr_end)
+    return _Scan(encoding, errors, sep, end, breaks)
+
+
+def _blocks(fh, end, sep, size=_CHUNK):
+    """The file's bytes up to ``end`` in blocks of about ``size`` bytes, each cut after a ``sep``."""
+    rest, left = b"", end
+    while left > 0:
+        data = fh.read(min(size, left))
+        if not data:  # the file shrank since it was scanned
+            break
+        left -= len(data)
+        data = rest + data if rest else data
+        cut = data.rfind(sep) if left > 0 else len(data) - 1
+        if cut < 0:
+            rest = data
+            continue
+        rest = data[cut + 1 :]
+        yield data[: cut + 1]
+    if rest:
+        yield rest
+
+
+def _lines_of(block, *, sep, encoding, errors):
+    """The editor lines of ``block`` (which ends after a line break or at the file's end)."""
+    text = block.decode(encoding, errors)
+    lines = text.split(sep)
+    if text.endswith(sep):
+        lines.pop()  # the break ends the last line; it does not start another one
+    if sep == "\n" and "\r" in text:
+        lines = [ln[:-1] if ln.endswith("\r") else ln for ln in lines]
+    return lines
 
 
 def _fields(line):
@@ -133,39 +207,97 @@ def _unquote(line):
     return ",".join(f.strip().replace(",", ";") for f in fields)
 
 
-def split_lines(text):
-    """The lines of ``text`` as a text editor shows them.
-
-    Only ``\n`` and ``\r\n`` end a line (and ``\r`` in a file that uses it throughout, as old
-    Mac tools write); every other character that ``str.splitlines`` would break at (``\v``,
-    ``\f``, ``\x1c``-``\x1e``, ``\x85``, U+2028, U+2029, a lone ``\r``) stays inside its line,
-    which is then one corrupt line, so that no line is split in two and every later line number
-    stays right.
-    """
-    if "\n" not in text and "\r" in text:
-        return text.split("\r")
-    return [ln[:-1] if ln.endswith("\r") else ln for ln in text.split("\n")]
-
-
-def _to_numbers(lines, ncol):
+def _to_numbers(text, nrows, ncol):
     """Parse pre-screened lines (digits, signs, dots, exponents; right field count) in one C pass.
 
-    Returns the (n, ncol) values and a mask of rows with an unparsable field.
+    ``text`` holds ``nrows`` lines joined by ``\n``.  Returns the (nrows, ncol) values and the
+    reason per row that is not a finite number (``None`` for good rows).
     """
-    if not lines:
-        return np.empty((0, ncol)), np.zeros(0, dtype=bool)
-    frame = pd.read_csv(io.StringIO("\n".join(lines)), header=None, names=range(ncol), skip_blank_lines=False,
+    frame = pd.read_csv(io.StringIO(text), header=None, names=range(ncol), skip_blank_lines=False,
                         skipinitialspace=True, engine="c", na_filter=True, keep_default_na=False, na_values=[""])
-    if len(frame) != len(lines):  # defensive: never silently lose a line
-        raise RuntimeError(f"CSV engine returned {len(frame)} rows for {len(lines)} lines")
-    cols = [pd.to_numeric(frame[c], errors="coerce").to_numpy(dtype=float) for c in frame.columns]
-    values = np.column_stack(cols)
-    bad = ~np.isfinite(values).all(axis=1)
-    return values, bad
+    if len(frame) != nrows:  # defensive: never silently lose a line
+        raise RuntimeError(f"CSV engine returned {len(frame)} rows for {nrows} lines")
+    values = np.column_stack([pd.to_numeric(frame[c], errors="coerce").to_numpy(dtype=float) for c in frame.columns])
+    unparsable = np.isnan(values).any(axis=1)
+    infinite = np.isinf(values).any(axis=1) & ~unparsable
+    return values, unparsable, infinite
+
+
+def _screen(line):
+    """Why a data line is not a row of plain numbers (``None`` if it may be one), and the line
+    with RFC 4180 quoting removed."""
+    if not line.strip():
+        return "empty line", line
+    if '"' in line:  # RFC 4180 quoted fields, as spreadsheet exports write them
+        line = _unquote(line)
+    if _CLEAN.match(line):
+        return None, line
+    if line.lstrip().startswith("#"):
+        return "comment line inside the data", line
+    stray = next((ch for ch in line if not (ch.isascii() and ch.isprintable())), None)
+    if stray is not None and 0xDC80 <= ord(stray) < 0xDD00:  # a byte that is not UTF-8
+        return f"stray bytes (byte 0x{ord(stray) - 0xDC00:02x}, not UTF-8)", line
+    if stray is not None:
+        return f"stray bytes (character {stray!r})", line
+    if "nan" in line.lower() or "inf" in line.lower():
+        return "non-finite value (NaN or Inf)", line
+    odd = next(ch for ch in line if not _CLEAN.match(ch))
+    return f"unparsable number (character {odd!r})", line
+
+
+class _Rows:
+    """Numeric rows collected chunk by chunk into one preallocated array (a log has millions)."""
+
+    def __init__(self, capacity, ncol):
+        self.values = np.empty((ncol, max(capacity, 1)))  # column after column: each column contiguous
+        self.lines = np.empty(max(capacity, 1), dtype=np.int32)
+        self.n = 0
+        self.ncol = ncol
+        self.corrupt = []
+
+    def add(self, lines, first_lineno):
+        """Screen and parse the data lines ``lines`` (the first is line ``first_lineno``)."""
+        ncol = self.ncol
+        text = "\n".join(lines)
+        linenos = np.arange(first_lineno, first_lineno + len(lines))
+        if _CLEAN_BLOCK.fullmatch(text) and all(ln.count(",") == ncol - 1 for ln in lines) and all(lines):
+            good, rows = linenos, text  # the common case: every line a row of numbers
+        else:
+            keep, kept_lines = [], []
+            for lineno, line in zip(linenos.tolist(), lines):
+                reason, line = _screen(line)
+                if reason is None and line.count(",") != ncol - 1:
+                    reason = f"wrong field count: expected {ncol}, got {line.count(',') + 1}"
+                if reason is None:
+                    keep.append(lineno)
+                    kept_lines.append(line)
+                else:
+                    self.corrupt.append(CorruptLine(lineno, reason))
+            if not keep:
+                return
+            good, rows = np.asarray(keep, dtype=np.int64), "\n".join(kept_lines)
+        values, unparsable, infinite = _to_numbers(rows, len(good), ncol)
+        if unparsable.any() or infinite.any():
+            self.corrupt += [CorruptLine(int(n), "unparsable number") for n in good[unparsable]]
+            self.corrupt += [CorruptLine(int(n), "not finite (a number beyond the floating-point range)")
+                             for n in good[infinite]]
+            ok = ~(unparsable | infinite)
+            values, good = values[ok], good[ok]
+        k = len(good)
+        self.values[:, self.n : self.n + k] = values.T
+        self.lines[self.n : self.n + k] = good
+        self.n += k
 
 
 def parse_csv(path, *, required=()):
     """Parse a comma-separated log with optional ``# key: value`` metadata.
+
+    The file is decoded and parsed in chunks of about 1 MiB, so that a log of millions of rows
+    needs little more memory than the file and its numeric values.  Only ``\n`` and ``\r\n`` end
+    a line (and ``\r`` in a file that uses it throughout, as old Mac tools write); every other
+    character that ``str.splitlines`` breaks at (``\v``, ``\f``, ``\x1c``-``\x1e``, ``\x85``,
+    U+2028, U+2029, a lone ``\r``) stays inside its line, which is then one corrupt line: line
+    numbers are those a text editor shows.
 
     Parameters
     ----------
@@ -181,114 +313,100 @@ def parse_csv(path, *, required=()):
     Raises
     ------
     LogFormatError
-        Missing or empty file, binary content, no header, duplicate or
-        missing columns, or no parsable data row at all.
+        Missing or empty file, binary content, no header, duplicate or missing columns,
+        metadata given twice with different values, or no parsable data row at all.
     """
     path = Path(path)
     try:
-        raw = path.read_bytes()
+        with open(path, "rb") as fh:
+            return _parse(path, fh, required)
     except FileNotFoundError:
         raise LogFormatError(path, "no such file") from None
     except IsADirectoryError:
         raise LogFormatError(path, "is a directory, expected a CSV file") from None
     except OSError as exc:
         raise LogFormatError(path, f"cannot be read ({exc.strerror})") from None
-    text, encoding = _decode(path, raw)
-    lines = split_lines(text)
-    if text.startswith("\ufeff"):
-        lines[0] = lines[0][1:]
 
-    metadata = {}
-    header_idx = None
-    for i, line in enumerate(lines):
-        stripped = line.strip()
-        if not stripped:
-            continue
-        if stripped.startswith("#"):
-            m = _META.match(stripped)
-            if m:
-                metadata[m.group(1)] = m.group(2)
-            continue
-        header_idx = i
-        break
-    if header_idx is None:
+
+def _parse(path, fh, required):
+    scan = _scan(path, fh)
+    fh.seek(0)
+    sep = scan.sep.decode()
+    metadata, meta_line = {}, {}
+    columns = None
+    lineno = 0
+    rows = None
+    for block in _blocks(fh, scan.end, scan.sep):
+        lines = _lines_of(block, sep=sep, encoding=scan.encoding, errors=scan.errors)
+        if columns is None:
+            if lineno == 0 and lines and lines[0].startswith("\ufeff"):
+                lines[0] = lines[0][1:]
+            for j, line in enumerate(lines):
+                lineno += 1
+                stripped = line.strip()
+                if not stripped:
+                    continue
+                if stripped.startswith("#"):
+                    m = _META.match(stripped)
+                    if m:
+                        key, value = m.group(1), m.group(2)
+                        if key in metadata and metadata[key] != value:
+                            raise LogFormatError(
+                                path, f"metadata '{key}' is given twice with different values "
+                                      f"({metadata[key]!r} on line {meta_line[key]}, {value!r})", line=lineno)
+                        metadata[key], meta_line[key] = value, lineno
+                    continue
+                columns = _header(path, line, lineno, required)
+                header_line = lineno
+                rows = _Rows(scan.breaks + 1 - (lineno - 1), len(columns))  # the lines after the header, at most
+                lines = lines[j + 1 :]
+                break
+            if columns is None:
+                continue
+        if lines:
+            rows.add(lines, lineno + 1)
+            lineno += len(lines)
+    if columns is None:
         raise LogFormatError(path, "no header row (only metadata or blank lines)")
-    columns = tuple(c.strip() for c in _fields(lines[header_idx]))
+    if rows.n == 0:
+        if rows.corrupt:
+            first = min(rows.corrupt, key=lambda c: c.line)
+            raise LogFormatError(
+                path, f"every data row is corrupt ({len(rows.corrupt)} lines; first: line {first.line}, {first.reason})"
+            )
+        raise LogFormatError(path, "no data rows after the header", line=header_line)
+    values, numbers = rows.values[:, : rows.n], rows.lines[: rows.n]
+    if rows.n < 0.9 * len(rows.lines):  # many corrupt lines: do not keep the unused rows
+        values, numbers = values.copy(), numbers.copy()
+    values = values.T  # (rows, columns), each column contiguous
+    return ParsedTable(
+        path=str(path),
+        encoding="latin-1" if scan.encoding == "latin-1" else "utf-8",
+        metadata=metadata,
+        columns=columns,
+        header_line=header_line,
+        values=values,
+        line_numbers=numbers,
+        corrupt=tuple(sorted(rows.corrupt, key=lambda c: c.line)),
+        n_data_lines=lineno - header_line,
+    )
+
+
+def _header(path, line, lineno, required):
+    """The column names of the header line, checked."""
+    columns = tuple(c.strip() for c in _fields(line))
     bad = [c for c in columns if not _NAME.match(c)]
     if bad:
-        raise LogFormatError(
-            path,
-            f"expected a header row of column names, got {lines[header_idx][:60]!r}",
-            line=header_idx + 1,
-        )
+        raise LogFormatError(path, f"expected a header row of column names, got {line[:60]!r}", line=lineno)
     dup = sorted({c for c in columns if columns.count(c) > 1})
     if dup:
-        raise LogFormatError(path, f"duplicate column name(s) {', '.join(dup)}", line=header_idx + 1)
+        raise LogFormatError(path, f"duplicate column name(s) {', '.join(dup)}", line=lineno)
     missing = [c for c in required if c not in columns]
     if missing:
         raise LogFormatError(
             path,
             f"required column(s) missing: {', '.join(missing)}; the header has {', '.join(columns)}",
-            line=header_idx + 1,
+            line=lineno,
             column=missing[0],
         )
-
-    ncol = len(columns)
-    rows = []
-    numbers = []
-    corrupt = []
-    body = lines[header_idx + 1 :]
-    # a final empty line is the file's terminator, not a data line
-    while body and not body[-1].strip():
-        body.pop()
-    for offset, line in enumerate(body):
-        lineno = header_idx + 2 + offset
-        if not line.strip():
-            corrupt.append(CorruptLine(lineno, "empty line"))
-            continue
-        if '"' in line:  # RFC 4180 quoted fields, as spreadsheet exports write them
-            line = _unquote(line)
-        if not _CLEAN.match(line):
-            if line.lstrip().startswith("#"):
-                corrupt.append(CorruptLine(lineno, "comment line inside the data"))
-                continue
-            stray = next((ch for ch in line if not (ch.isascii() and ch.isprintable())), None)
-            if stray is not None and 0xDC80 <= ord(stray) < 0xDD00:  # a byte that is not UTF-8
-                reason = f"stray bytes (byte 0x{ord(stray) - 0xDC00:02x}, not UTF-8)"
-            elif stray is not None:
-                reason = f"stray bytes (character {stray!r})"
-            elif "nan" in line.lower() or "inf" in line.lower():
-                reason = "non-finite value (NaN or Inf)"
-            else:
-                odd = next(ch for ch in line if not _CLEAN.match(ch))
-                reason = f"unparsable number (character {odd!r})"
-            corrupt.append(CorruptLine(lineno, reason))
-            continue
-        if line.count(",") != ncol - 1:
-            corrupt.append(CorruptLine(lineno, f"wrong field count: expected {ncol}, got {line.count(',') + 1}"))
-            continue
-        rows.append(line)
-        numbers.append(lineno)
-    values, bad = _to_numbers(rows, ncol)
-    if bad.any():
-        corrupt += [CorruptLine(int(n), "unparsable number") for n in np.asarray(numbers)[bad]]
-        values = values[~bad]
-        numbers = list(np.asarray(numbers)[~bad])
-        rows = [None] * len(numbers)
-    if not rows:
-        if corrupt:
-            raise LogFormatError(
-                path, f"every data row is corrupt ({len(corrupt)} lines; first: line {corrupt[0].line}, {corrupt[0].reason})"
-            )
-        raise LogFormatError(path, "no data rows after the header", line=header_idx + 1)
-    return ParsedTable(
-        path=str(path),
-        encoding=encoding,
-        metadata=metadata,
-        columns=columns,
-        header_line=header_idx + 1,
-        values=values,
-        line_numbers=np.asarray(numbers, dtype=np.int64),
-        corrupt=tuple(sorted(corrupt, key=lambda c: c.line)),
-        n_data_lines=len(body),
-    )
+    return columns

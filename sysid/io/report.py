@@ -78,6 +78,7 @@ class FileReport:
     warnings: tuple = field(default_factory=tuple)
     metadata: dict = field(default_factory=dict)
     counter_restarts: tuple = field(default_factory=tuple)  # line numbers where the counter restarted
+    ambiguous_jumps: tuple = field(default_factory=tuple)  # restarts that may be gaps (no t column to tell)
 
     @property
     def conflicts(self):
@@ -111,6 +112,7 @@ class FileReport:
             "conflict_lines": list(self.conflict_lines),
             "reordered": self.reordered,
             "counter_restarts": list(self.counter_restarts),
+            "ambiguous_jumps": list(self.ambiguous_jumps),
             "corrupt_lines": [c.to_dict() for c in self.corrupt_lines],
             "outside_window": self.outside_window,
             "filled_samples": self.filled_samples,
@@ -152,6 +154,7 @@ class FileReport:
             warnings=tuple(d["warnings"]),
             metadata=d["metadata"],
             counter_restarts=tuple(d.get("counter_restarts", ())),
+            ambiguous_jumps=tuple(d.get("ambiguous_jumps", ())),
         )
 
 
