@@ -64,3 +64,38 @@ def test_a_folder_of_other_files_is_refused_and_update_mode_keeps_them(tmp_path)
         check_out_dir(mine / "run1.csv")
     write_results(mine, {"run2.csv": "seq,t\n"}, mode="update")  # simulate adds a log beside the others
     assert sorted(p.name for p in mine.iterdir()) == ["run1.csv", "run2.csv"]
+
+
+def _unwritable_folder(tmp_path):
+    """A folder this process cannot create anything in (a read-only folder, or for root, who may
+    write anywhere permissions allow, a file system that refuses it)."""
+    import os
+    import tempfile
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    for candidate in (ro, "/sys", "/proc"):
+        try:
+            os.rmdir(tempfile.mkdtemp(dir=candidate))
+        except OSError:
+            return candidate
+    pytest.skip("no folder on this machine refuses a new folder to this user")
+
+
+def test_an_out_folder_that_cannot_be_written_is_bad_input_before_any_work(tmp_path):
+    """--out in a read-only folder: exit 2 and one line before the fit (before: exit 1, 'please
+    report', after the whole fit)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    ro = _unwritable_folder(tmp_path)
+    with pytest.raises(InputError, match="cannot write in"):
+        check_out_dir(Path(ro) / "results")
+    log = Path(__file__).parents[1] / "data" / "nxtway_gs_balance_seed1.csv"
+    run = subprocess.run([sys.executable, "-m", "sysid", "identify", str(log), "--out", str(Path(ro) / "results")],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and "cannot write in" in run.stderr and len(run.stderr.strip().splitlines()) == 1
+    assert "fit" not in run.stdout  # nothing was identified
+    Path(tmp_path / "ro").chmod(0o755)

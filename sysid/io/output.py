@@ -100,8 +100,11 @@ def check_out_dir(out_dir, *, mode="replace"):
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     target = parent if mode == "update" or not out_dir.exists() else out_dir.parent
-    if not os.access(target, os.W_OK | os.X_OK):
-        raise InputError(f"--out {out_dir}: cannot write in {target}")
+    # try it: os.access cannot see a read-only file system, and says yes to root everywhere
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=target, prefix=f".{out_dir.name}.", suffix=".probe"))
+    except OSError as exc:
+        raise InputError(f"--out {out_dir}: cannot write in {target} ({exc.strerror})") from None
 
 
 @contextmanager
