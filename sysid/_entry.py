@@ -1,25 +1,47 @@
 """Console-script entry points (``identify``, ``sysid``): Ctrl-C at any moment is one line and exit 130.
 
 The console-script wrapper imports this module before anything else of the workbench: it is
-light (the package's ``__init__`` imports nothing heavy), installs its SIGINT handler as soon as
-it is imported, and only then imports :mod:`sysid.cli` (numpy, scipy, pandas, control, ...).
-The handler turns the first Ctrl-C while the command runs into ``KeyboardInterrupt`` (the
-command's own handler in :func:`sysid.cli._run`, or this module's, says in one line what was
-written) and ignores further ones while that unwinds; once the command has returned, a Ctrl-C
-ends the process at once, one line and exit 130.  These functions never return: they flush
-stdout and stderr and end the process with ``os._exit``, so that interpreter shutdown (atexit,
-module teardown), where a Ctrl-C would print a traceback or kill the process by the signal, is
-not run.  For calls from Python use :func:`sysid.cli.main` and :func:`sysid.cli.identify_main`.
+light (the package's ``__init__`` imports nothing heavy) and installs its SIGINT handler as soon
+as it is imported (only the console scripts and ``python -m sysid`` import it).  The handler
+acts by phase:
+
+* while :mod:`sysid.cli` and its libraries (numpy, scipy, pandas, control, ...) are imported,
+  nothing has been written: a Ctrl-C ends the process at once, one line and exit 130.  (Raised
+  there, ``KeyboardInterrupt`` can be swallowed by a callback or turned into ``ImportError`` by
+  an extension module's initialisation, which prints a traceback.)
+* while the command runs, the first Ctrl-C raises ``KeyboardInterrupt``, so that staged results
+  are cleaned up and :func:`sysid.cli._run` says in one line what was written; further ones are
+  ignored while that unwinds, unless it has not ended within a second (the interrupt was lost,
+  e.g. in a library that caught what it was turned into): then the process ends at once.  A
+  ``KeyboardInterrupt`` lost in a callback (``Exception ignored in ...``) is not printed but
+  delivered again.
+* once the command has returned, a Ctrl-C ends the process at once, one line and exit 130.
+
+These functions never return: they flush stdout and stderr and end the process with
+``os._exit``, so that interpreter shutdown (atexit, module teardown), where a Ctrl-C would print
+a traceback or kill the process by the signal, is not run.  For calls from Python use
+:func:`sysid.cli.main` and :func:`sysid.cli.identify_main`.
+
+What no code of the package can guard is the interpreter's own start-up before this module runs
+(``site`` and the ``.pth`` files of the environment, some 15-20 ms on an idle machine): a Ctrl-C
+there is reported by Python itself.
 """
 
 import os
 import signal
 import sys
+import time
 
 __all__ = ["main", "identify_main"]
 
-_RUN, _STOPPING, _DONE = "run", "stopping", "done"
-_state = {"phase": _RUN, "code": None}
+_IMPORT, _RUN, _STOPPING, _DONE = "import", "run", "stopping", "done"
+_GRACE = 1.0  # seconds the first Ctrl-C has to unwind the command before a second one ends it
+_state = {"phase": _IMPORT, "code": None, "sigint_at": None}
+
+
+def interrupted():
+    """Whether a Ctrl-C came while the command ran (whatever became of its KeyboardInterrupt)."""
+    return _state["sigint_at"] is not None
 
 
 def _say(line):
@@ -41,30 +63,61 @@ def _flush_stdout():
         pass
 
 
+def _cli():
+    return sys.modules.get("sysid.cli")
+
+
 def _interrupted_line():
     """The one line of a Ctrl-C: sysid.cli's, which knows whether the command wrote anything yet."""
-    message = getattr(sys.modules.get("sysid.cli"), "_interrupted_message", None)
+    message = getattr(_cli(), "_interrupted_message", None)
     return message() if message is not None else "interrupted: nothing written"
+
+
+def _end_now():
+    """One line (unless the command has said it) and exit 130, at once."""
+    _flush_stdout()
+    if _state["code"] != 130 and not getattr(_cli(), "_INTERRUPT_REPORTED", False):
+        _say(_interrupted_line())
+    os._exit(130)
 
 
 def _on_sigint(signum, frame):
     phase = _state["phase"]
     if phase == _RUN:
         _state["phase"] = _STOPPING
+        if _state["sigint_at"] is None:
+            _state["sigint_at"] = time.monotonic()
         raise KeyboardInterrupt
-    if phase == _DONE:
-        _flush_stdout()
-        if _state["code"] != 130:  # an interruption already reported is not reported twice
-            _say(_interrupted_line())
-        os._exit(130)
-    # _STOPPING: the first Ctrl-C is being handled; this one adds nothing
+    if phase == _STOPPING:
+        if time.monotonic() - _state["sigint_at"] < _GRACE:
+            return  # the first Ctrl-C is being handled; this one adds nothing
+    _end_now()  # importing, done, or the first Ctrl-C was lost
+
+
+def _unraisable(unraisable, _default=sys.unraisablehook):
+    """A KeyboardInterrupt raised in a callback or finaliser is lost (Python prints it and goes
+    on): deliver it again, once the callback is over, instead of printing it."""
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        if _state["phase"] == _STOPPING:
+            _state["phase"] = _RUN  # (a Ctrl-C of the user's raises it too)
+            try:  # from another thread: a signal raised here would be handled here, in the callback
+                import threading
+
+                timer = threading.Timer(0.01, os.kill, (os.getpid(), signal.SIGINT))
+                timer.daemon = True
+                timer.start()
+            except Exception:  # noqa: BLE001 - no thread: the user's next Ctrl-C raises it
+                pass
+        return
+    _default(unraisable)
 
 
 def _install():
     try:
         signal.signal(signal.SIGINT, _on_sigint)
     except (ValueError, OSError):  # pragma: no cover - not the main thread
-        pass
+        return
+    sys.unraisablehook = _unraisable
 
 
 _install()  # as early as possible: before sysid.cli and its imports
@@ -94,18 +147,23 @@ def _exit_code(exc):
 
 
 def _call(name, argv=None):
-    try:
-        try:
-            from . import cli
+    from . import cli  # a Ctrl-C while importing ends the process (see the module docstring)
 
+    try:
+        _state["phase"] = _RUN
+        try:
             code = getattr(cli, name)(argv)
         except SystemExit as exc:  # argparse: --help, --version, a usage error (already printed)
             code = _exit_code(exc)
-        _state["phase"] = _DONE
-    except KeyboardInterrupt:  # while importing, parsing, or before the command's own handler
+        if interrupted() and code != 130:  # the command went on to its end: the interrupt was lost
+            _state["code"] = code = 130
+            _say(_interrupted_line())
+    except KeyboardInterrupt:  # before or after the command's own handler
         _state["phase"] = _STOPPING
-        _say(_interrupted_line())
-        code = 130
+        _state["sigint_at"] = _state["sigint_at"] or time.monotonic()
+        _state["code"] = code = 130
+        if not getattr(cli, "_INTERRUPT_REPORTED", False):
+            _say(_interrupted_line())
     _exit(code)
 
 

@@ -22,6 +22,7 @@ __all__ = ["main", "identify_main"]
 
 # the files the running command has moved into place (what an interruption leaves behind)
 _WRITTEN = []
+_INTERRUPT_REPORTED = False  # the command's Ctrl-C line is out (the console scripts add none)
 
 
 def _add_ingest_args(p):
@@ -97,6 +98,20 @@ def _write(out_dir, files, out, *, mode="replace"):
     for path in paths if out is not None else ():
         print(f"wrote {path}", file=out)
     return paths
+
+
+def _interrupt_came():
+    """Whether the console scripts' handler saw a Ctrl-C (sysid._entry), whatever became of its
+    KeyboardInterrupt: an extension module interrupted while it is imported raises ImportError."""
+    entry = sys.modules.get("sysid._entry")
+    return entry is not None and entry.interrupted()
+
+
+def _report_interrupted():
+    global _INTERRUPT_REPORTED
+    print(_interrupted_message(), file=sys.stderr)
+    _INTERRUPT_REPORTED = True
+    return 130
 
 
 def _interrupted_message():
@@ -418,8 +433,10 @@ def build_parser():
 
 
 def _run(parser, argv, out=None):
+    global _INTERRUPT_REPORTED
     out = out or sys.stdout
     _WRITTEN.clear()
+    _INTERRUPT_REPORTED = False
     args = parser.parse_args(argv)
     try:
         return args.func(args, out)
@@ -430,9 +447,10 @@ def _run(parser, argv, out=None):
         sys.stderr.close()
         return 1
     except KeyboardInterrupt:
-        print(_interrupted_message(), file=sys.stderr)
-        return 130
+        return _report_interrupted()
     except Exception as exc:  # a failure of the computation itself
+        if _interrupt_came():  # Ctrl-C, turned into another error
+            return _report_interrupted()
         print(f"error: {type(exc).__name__}: {exc} (computation failed; please report with the logs)",
               file=sys.stderr)
         return 1

@@ -2,6 +2,7 @@
 on stderr and exit 130 (0 if the run had already finished), never a traceback; an interrupted run
 leaves no --out folder and no staging sibling."""
 
+import os
 import signal
 import subprocess
 import sys
@@ -24,21 +25,34 @@ def console(name):
     return [sys.executable, "-c", f"import sys; from {ep.module} import {ep.attr}; sys.exit({ep.attr}())"]
 
 
-def interrupt(cmd, *, delay=None, after_line=None):
-    """Run ``cmd`` from the repository root and send SIGINT after ``delay`` seconds or as soon as a
-    line of stdout starts with ``after_line``; return (returncode, stdout, stderr)."""
-    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def _importing(pid):
+    """Whether the process has mapped numpy's extension: it is importing sysid.cli, past the
+    interpreter's own start-up (site), where no code of the package runs yet; None without /proc."""
+    try:
+        return "numpy" in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return None
+
+
+def interrupt(cmd, *, delay=0.0, after_import=False, after_line=None, unbuffered=False):
+    """Run ``cmd`` from the repository root and send SIGINT ``delay`` seconds after the start, after
+    the import of numpy began (``after_import``), or after a line of stdout starting with
+    ``after_line``; return (returncode, stdout, stderr)."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1") if unbuffered else None
+    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         seen = []
-        if delay is not None:
-            time.sleep(delay)
-            p.send_signal(signal.SIGINT)
-        else:
+        if after_import:  # under load the interpreter's start-up alone can take longer than a delay
+            deadline = time.monotonic() + 60
+            while _importing(p.pid) is False and p.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.002)
+        if after_line is not None:
             for line in p.stdout:
                 seen.append(line)
                 if line.startswith(after_line):
-                    p.send_signal(signal.SIGINT)
                     break
+        time.sleep(delay)
+        p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=120)
     finally:
         if p.poll() is None:
@@ -47,17 +61,20 @@ def interrupt(cmd, *, delay=None, after_line=None):
     return p.returncode, "".join(seen) + out, err
 
 
-@pytest.mark.parametrize("delay", [0.05, 0.15, 0.3, 0.6, 3.0])  # importing (numpy, scipy, ...), ingest, the fit
-def test_ctrl_c_while_identify_runs(tmp_path, delay):
+@pytest.mark.parametrize("when", [0.0, 0.1, 0.25, 0.55, "fit"])  # importing numpy, scipy, ... (~1 s); the fit
+def test_ctrl_c_while_identify_runs(tmp_path, when):
     assert len(SAMPLE_LOGS) == 3
     out = tmp_path / "res"
-    code, stdout, err = interrupt(console("identify") + SAMPLE_LOGS + ["--out", str(out)], delay=delay)
+    cmd = console("identify") + SAMPLE_LOGS + ["--out", str(out)]
+    if when == "fit":  # 1 s after the ingest table: the fit takes ~8 s
+        code, stdout, err = interrupt(cmd, after_line=SAMPLE_LOGS[-1], delay=1.0, unbuffered=True)
+        assert "ARMAX" not in stdout  # the identification table comes after the fit
+    else:
+        code, stdout, err = interrupt(cmd, after_import=True, delay=when)
     assert "Traceback" not in err, err
     assert err == "interrupted: nothing written\n", err
     assert code == 130  # identify data/*.csv takes ~11 s: it cannot have finished
     assert not out.exists() and list(tmp_path.iterdir()) == []  # no result folder, no .tmp sibling
-    if delay >= 3:  # the signal came during the fit, after the ingest table
-        assert "nxtway_gs_yaw_seed3.csv" in stdout
 
 
 def test_ctrl_c_once_the_results_are_written(tmp_path):
@@ -144,3 +161,94 @@ def test_an_interruption_after_the_move_into_place_says_the_results_are_written(
     monkeypatch.setattr(cli, "write_results", real)
     assert cli.main(["inspect", str(log), "--out", str(out)]) == 0  # the record is per command
     assert capsys.readouterr().err == ""
+
+
+FAKE_CLI = """if True:
+    import signal, sys, time, types
+
+    cli = types.ModuleType("sysid.cli")  # a stand-in for sysid.cli: no numpy & co. to import
+    cli._INTERRUPT_REPORTED = False
+    cli._interrupted_message = lambda: "interrupted: nothing written"
+
+    def report():
+        print("caught", flush=True)
+        print("interrupted: nothing written", file=sys.stderr)
+        cli._INTERRUPT_REPORTED = True
+        return 130
+
+    class Finaliser:
+        def __del__(self):  # Ctrl-C while a finaliser runs: its KeyboardInterrupt would be lost
+            signal.raise_signal(signal.SIGINT)
+            for _ in range(1000):
+                pass
+
+    def lost_in_a_finaliser(argv):
+        try:
+            Finaliser()
+            time.sleep(2)
+            return 0
+        except KeyboardInterrupt:
+            return report()
+
+    def swallowed(argv):  # a library that catches what the interrupt was turned into
+        print("ready", flush=True)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 5:
+            try:
+                time.sleep(0.01)
+            except KeyboardInterrupt:
+                pass
+        return 0
+
+    cli.main = {COMMAND}
+    sys.modules["sysid.cli"] = cli
+    import sysid._entry
+    sysid._entry.main()
+"""
+
+
+def test_a_ctrl_c_lost_in_a_finaliser_is_delivered_again():
+    res = subprocess.run([sys.executable, "-c", FAKE_CLI.replace("{COMMAND}", "lost_in_a_finaliser")],
+                         capture_output=True, text=True, timeout=60)
+    assert res.stderr == "interrupted: nothing written\n"  # no 'Exception ignored in ...'
+    assert res.returncode == 130 and res.stdout == "caught\n"
+
+
+def test_a_second_ctrl_c_ends_a_command_that_lost_the_first():
+    p = subprocess.Popen([sys.executable, "-c", FAKE_CLI.replace("{COMMAND}", "swallowed")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline() == "ready\n"
+        p.send_signal(signal.SIGINT)
+        time.sleep(0.2)
+        p.send_signal(signal.SIGINT)  # while the first unwinds: ignored
+        time.sleep(0.5)
+        assert p.poll() is None
+        time.sleep(0.6)
+        p.send_signal(signal.SIGINT)  # more than a second later: the first was lost
+        out, err = p.communicate(timeout=3)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130 and err == "interrupted: nothing written\n"
+
+
+def test_a_ctrl_c_turned_into_another_error_is_an_interruption(tmp_path, capsys, monkeypatch):
+    """An extension module interrupted while it is imported raises ImportError, not KeyboardInterrupt."""
+    import types
+
+    import sysid.cli as cli
+    from conftest import make_log, row
+
+    def interrupted_import(args):
+        raise ImportError("PyCapsule_Import could not import module 'datetime'")
+
+    monkeypatch.setattr(cli, "_ingest", interrupted_import)
+    monkeypatch.setitem(sys.modules, "sysid._entry", types.SimpleNamespace(interrupted=lambda: True))
+    log = make_log(tmp_path / "l.csv", [row(k, k) for k in range(400)])
+    assert cli.main(["inspect", str(log)]) == 130
+    assert capsys.readouterr().err == "interrupted: nothing written\n"
+    monkeypatch.setitem(sys.modules, "sysid._entry", types.SimpleNamespace(interrupted=lambda: False))
+    assert cli.main(["inspect", str(log)]) == 1  # without a Ctrl-C it is a failure to report
+    assert "ImportError" in capsys.readouterr().err
