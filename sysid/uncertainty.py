@@ -37,6 +37,7 @@ from scipy import linalg, optimize, signal, stats
 
 from .errors import DataError, InputError, check_choice
 from .estimate.threads import single_blas_thread
+from .models.process import first_order_zoh
 
 __all__ = ["UncertaintyWeight", "ModelErrorModel", "frequency_grid", "sampled_responses", "envelope",
            "model_error_model", "structural_envelope", "fit_weight", "uncertainty"]
@@ -58,8 +59,6 @@ def _poly_response(spec, theta, z1):
 
 
 def _process_response(K, T, delay, Ts, z1):
-    from .models.process import first_order_zoh
-
     B, F = first_order_zoh(K, T, delay, Ts)
     return np.polyval(B[::-1], z1) / np.polyval(F[::-1], z1)
 
@@ -737,7 +736,7 @@ class UncertaintyWeight:
 
     def to_control(self):
         """The weight as ``control.TransferFunction`` (dt = Ts when discrete)."""
-        import control
+        import control  # here, not at the top: python-control adds ~0.5 s to importing sysid.uncertainty
 
         if self.domain == "continuous":
             return control.tf(self.numerator, self.denominator)

@@ -42,20 +42,17 @@ from scipy import signal, stats
 
 from .data import IOData
 from .errors import DataError, InputError, check_choice
+from .estimate import PolySpec, engine, pem
+from .estimate.threads import single_blas_thread
+from .metrics import fit_percent
+from .models.process import ProcessModel
 
-__all__ = ["compare", "CompareResult", "resid", "ResidResult", "select_order", "fit_percent", "INITIAL"]
+__all__ = ["compare", "CompareResult", "resid", "ResidResult", "select_order", "INITIAL"]
 
 INITIAL = ("estimate", "zero")
 """Valid ``initial`` options of :func:`compare` and :func:`resid`."""
 
 _TRANSIENT_DECAY = 1e-4  # initial="zero": skip until the slowest predictor root has decayed to this
-
-
-def fit_percent(y, yhat):
-    """NRMSE fit in percent: ``100 (1 - |y - yhat| / |y - mean(y)|)``."""
-    y, yhat = np.ravel(y), np.ravel(yhat)
-    den = np.linalg.norm(y - y.mean())
-    return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / den)) if den > 0 else float("nan")
 
 
 def _check(model, data):
@@ -67,8 +64,6 @@ def _check(model, data):
 
 
 def _is_process(model):
-    from .models.process import ProcessModel
-
     return isinstance(model, ProcessModel)
 
 
@@ -99,8 +94,6 @@ def _predictor_spec(model):
     ``A y = B/F u + C/D e`` has the predictor ``eps = (A D F y - D B u) / (C F)``: an ARMAX
     predictor (its initial states span those of the original filters).
     """
-    from .estimate.spec import PolySpec
-
     A, B, C, D, F = model.A, model.B, model.C, model.D, model.F
     if len(D) == 1 and len(F) == 1:
         structure = "armax"
@@ -118,8 +111,6 @@ def _predictor_spec(model):
 
 def _simulation_spec(model):
     """The output-error structure ``y = B/(A F) u + e`` of the model's simulation."""
-    from .estimate.spec import PolySpec
-
     AF = np.convolve(model.A, model.F)
     nk, nb = _delay_and_b(model.B)
     spec = PolySpec("oe", nb=nb, nf=len(AF) - 1, nk=nk)
@@ -128,8 +119,6 @@ def _simulation_spec(model):
 
 def _engine_errors(spec, theta, y, u):
     """Prediction errors of one experiment with least-squares initial states, and their number."""
-    from .estimate import engine
-
     ev = engine.evaluate(spec, theta, [(y, u)], jacobian=False, initial="estimate")
     return ev.eps, int(ev.n_ic)
 
@@ -146,8 +135,6 @@ def _orthonormal(M, rtol=1e-10):
 def _free_response_basis(spec, theta, n):
     """Orthonormal basis ``(n, r)`` of the predictor's free responses over ``n`` samples: the
     directions the estimated initial states remove from the residuals (the engine's own)."""
-    from .estimate import engine
-
     return _orthonormal(engine.free_responses(spec, theta, n))
 
 
@@ -321,8 +308,6 @@ def compare(model, data, *, horizon, initial="estimate"):
     _check(model, data)
     check_choice("initial", initial, INITIAL)
     _check_horizon(horizon)
-    from .estimate.threads import single_blas_thread
-
     fits, preds = [], []
     with single_blas_thread(data.N):  # thin least-squares problems: one BLAS thread is faster
         for y, U in data:
@@ -531,8 +516,6 @@ def resid(model, data, *, max_lag=25, alpha=0.01, initial="estimate", skip=None)
     elif isinstance(skip, bool) or not (isinstance(skip, (int, np.integer)) and skip >= 0):
         raise InputError(f"skip must be a non-negative integer (samples) or None, got {skip!r}")
     skip = int(skip)
-    from .estimate.threads import single_blas_thread
-
     eps, us, bases = [], [], []
     n_ic_total = 0
     with single_blas_thread(data.N):  # thin least-squares problems: one BLAS thread is faster
@@ -592,8 +575,6 @@ def select_order(data, *, structure, grid, criterion="aic", nk=1, options=None):
     table : list of (orders, value)
         Every order tried with its criterion value, sorted best first.
     """
-    from .estimate import PolySpec, pem
-
     check_choice("structure", structure, ("arx", "armax"))
     check_choice("criterion", criterion, ("aic", "bic", "fpe"))
     rows = []

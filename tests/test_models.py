@@ -129,3 +129,17 @@ def test_select_order_finds_the_true_arx_order():
 def test_compare_checks_dimensions():
     with pytest.raises(sysid.DataError, match="1 input"):
         sysid.compare(STABLE, IOData(y=np.zeros(10), u=np.zeros((10, 2)), Ts=0.005), horizon=1)
+
+
+def test_fit_percent_and_information_criteria():
+    from sysid.metrics import aic, bic, fit_percent, fpe
+
+    y = np.array([1.0, 2.0, 3.0, 6.0])
+    assert fit_percent(y, y) == 100.0 and fit_percent(y, np.full(4, y.mean())) == 0.0
+    assert np.isnan(fit_percent(np.ones(4), np.zeros(4)))
+    e = y - np.array([1.5, 2.0, 2.0, 6.0])
+    assert fit_percent(y, y - e) == pytest.approx(100 * (1 - np.sqrt(np.sum(e**2) / np.sum((y - 3.0) ** 2))))
+    V, p, N = 0.5, 3, 200
+    assert fpe(V, p, N) == pytest.approx(V * 203 / 197)
+    assert aic(V, p, N) == pytest.approx(N * np.log(V) + 2 * p + N * (np.log(2 * np.pi) + 1))
+    assert bic(V, p, N) - aic(V, p, N) == pytest.approx(p * np.log(N) - 2 * p)

@@ -9,8 +9,8 @@ from scipy import linalg, signal
 
 from ..data import IOData
 from ..errors import DataError, InputError, OptionError
+from .. import metrics
 from ..models.polynomial import PolynomialModel, check_siso
-from ..validate import fit_percent
 from . import engine
 from .init import initial_theta
 from .threads import single_blas_thread
@@ -314,19 +314,17 @@ def pem(data, spec, *, options=None, theta0=None):
                             parameter_names=names, cov=cov, input_name=data.input_names[0],
                             output_name=data.output_names[0])
     V = ev.V / N
-    log2pi = np.log(2 * np.pi) + 1
     y_all = np.concatenate([y for y, _ in fitted])
-    fit_pred = fit_percent(y_all, y_all - ev.eps)
+    fit_pred = metrics.fit_percent(y_all, y_all - ev.eps)
     fit_sim = None
     if model.is_stable():
         y_orig = np.concatenate([y for y, _ in segments])
         ysim = np.concatenate([model.simulate(u) for _, u in segments])
-        fit_sim = fit_percent(y_orig, ysim)
+        fit_sim = metrics.fit_percent(y_orig, ysim)
     unident = tuple({n: float(w) for n, w in zip(names, d)} for d in dirs)
     return PEMResult(
         model=model, spec=out_spec, loss=V, n_samples=N,
-        fpe=V * (1 + p / N) / (1 - p / N), aic=N * np.log(V) + 2 * p + N * log2pi,
-        bic=N * np.log(V) + p * np.log(N) + N * log2pi,
+        fpe=metrics.fpe(V, p, N), aic=metrics.aic(V, p, N), bic=metrics.bic(V, p, N),
         fit_prediction=fit_pred, fit_simulation=fit_sim, iterations=search.iterations,
         termination=search.termination, singular_values=s, unidentifiable=unident, options=options,
         b_factor=tuple(factor),

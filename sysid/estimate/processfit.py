@@ -54,8 +54,8 @@ import numpy as np
 from scipy import signal
 
 from ..errors import DataError, InputError, OptionError, check_choice
+from ..metrics import fit_percent
 from ..models.process import ProcessModel, first_order_zoh_derivative
-from ..validate import fit_percent
 from .engine import Evaluation, covariance, levenberg_marquardt
 from .polyfit import check_data
 from .spec import PEMOptions

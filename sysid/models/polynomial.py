@@ -251,14 +251,14 @@ class PolynomialModel:
     # --- conversions ----------------------------------------------------------------
     def to_control(self):
         """The plant ``G = B/(A F)`` as a discrete ``control.TransferFunction`` (dt = Ts)."""
-        import control
+        import control  # here, not at the top: python-control adds ~0.5 s to importing sysid.models
 
         num, den = _z_form(self.B, np.convolve(self.A, self.F))
         return control.tf(num, den, self.Ts, inputs=self.input_name, outputs=self.output_name)
 
     def noise_tf(self):
         """The noise model ``H = C/(A D)`` as a discrete ``control.TransferFunction``."""
-        import control
+        import control  # here, not at the top: python-control adds ~0.5 s to importing sysid.models
 
         num, den = _z_form(self.C, np.convolve(self.A, self.D))
         return control.tf(num, den, self.Ts)
@@ -294,7 +294,7 @@ class PolynomialModel:
 
     def to_statespace(self):
         """Innovations form as ``control.StateSpace`` with inputs ``[u, e]`` and output ``y``."""
-        import control
+        import control  # here, not at the top: python-control adds ~0.5 s to importing sysid.models
 
         Ao, Bo, Co, K = self.innovations_form()
         return control.ss(Ao, np.hstack((Bo, K)), Co, np.array([[0.0, 1.0]]), self.Ts,

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from ..errors import InputError
+from ..errors import InputError, check_choice
 
 __all__ = ["first_order_zoh", "first_order_zoh_derivative", "ProcessModel"]
 
@@ -167,8 +167,6 @@ class ProcessModel:
         ``domain="continuous"`` evaluates ``K e^{-j w delay}/(j w T + 1)``;
         ``"discrete"`` the ZOH model on the unit circle.
         """
-        from ..errors import check_choice
-
         check_choice("domain", domain, ("continuous", "discrete"))
         omega = np.atleast_1d(np.asarray(omega, float))
         if domain == "continuous":
@@ -180,7 +178,7 @@ class ProcessModel:
     def to_control(self, input=0, *, discrete=False):
         """``K/(T s + 1)`` as ``control.TransferFunction`` (the delay is not included: see ``delay``),
         or with ``discrete=True`` the exact ZOH model including the delay (dt = Ts)."""
-        import control
+        import control  # here, not at the top: python-control adds ~0.5 s to importing sysid.models
 
         if not discrete:
             return control.tf([self.K[input]], [self.T[input], 1.0])
