@@ -1,4 +1,10 @@
-"""Discrete LQR (eqs. (7)-(8)) and the current-estimate Kalman filter (eqs. (10)-(12)) of the paper."""
+"""Discrete LQR (eqs. (7)-(8)) and the steady-state Kalman filter (eqs. (10)-(12)) of the paper.
+
+The one home of both Riccati designs in the package: the cascade's loops
+(:mod:`sysid.design.servo`), the simulator's own stabiliser (:mod:`sysid.sim.controller`) and the
+controllers of the exact-structure data generators (:mod:`sysid.sim.generators`) all use
+:func:`dlqr` and :func:`kalman_current` (``scipy.linalg.solve_discrete_are``).
+"""
 
 from __future__ import annotations
 
@@ -64,6 +70,14 @@ class KalmanFilter:
     L: np.ndarray
     D: np.ndarray
     De: np.ndarray
+
+    def predictor_gain(self, A):
+        """Gain ``A L`` of the same filter in one-step predictor form.
+
+        ``x_bar(k+1) = A x_bar(k) + B u(k) + A L (y(k) - C x_bar(k))`` propagates the prediction
+        ``x_bar = A x_hat + B u`` of form (10) directly.
+        """
+        return np.atleast_2d(A) @ self.L
 
     def residuals(self, A, C, Qw, Rv):
         """Residuals of (11) and (12) (zero at the steady state)."""

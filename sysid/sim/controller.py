@@ -23,9 +23,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy import linalg, signal
+from scipy import signal
 
+from ..design.riccati import dlqr, kalman_current
 from .robot import linearize
+from .sensors import SensorParams
 
 __all__ = ["StabilizerParams", "Stabilizer", "design_stabilizer", "planar_model"]
 
@@ -94,16 +96,14 @@ def add_input_delay(Ad, Bd, d):
     return A, B
 
 
-def _dlqr(A, B, Q, R):
-    P = linalg.solve_discrete_are(A, B, Q, R)
-    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+INPUT_NOISE_FLOOR = 1e-9
+"""Process-noise variance the stabiliser's filters add on every state, so that the Riccati
+equation stays well posed for states the input channel does not reach (the delay line)."""
 
 
-def _kalman(A, B, C, Rv, q_input, q_floor=1e-9):
-    """Steady-state current-estimate Kalman gain for process noise on the input channel."""
-    Qw = q_input * (B @ B.T) + q_floor * np.eye(A.shape[0])
-    P = linalg.solve_discrete_are(A.T, C.T, Qw, Rv)  # a-priori covariance
-    return P @ C.T @ np.linalg.inv(C @ P @ C.T + Rv)
+def _input_noise(B, variance):
+    """Process-noise covariance of noise of ``variance`` on the input channel ``B``, plus the floor."""
+    return variance * (B @ B.T) + INPUT_NOISE_FLOOR * np.eye(B.shape[0])
 
 
 class Stabilizer:
@@ -167,8 +167,6 @@ def design_stabilizer(robot, T0, *, delay=1, params=None, sensors=None):
     ``sensors`` (a :class:`~sysid.sim.sensors.SensorParams`) sets the measurement
     noise the Kalman filters assume; encoder quantisation counts as uniform noise.
     """
-    from .sensors import SensorParams
-
     p = params or StabilizerParams()
     sp = sensors or SensorParams()
     cpr = sp.encoder_cpr or robot.encoder_cpr
@@ -176,12 +174,12 @@ def design_stabilizer(robot, T0, *, delay=1, params=None, sensors=None):
     g2 = max(sp.gyro_noise_std, 1e-4) ** 2
     Ad, Bd = planar_model(robot, T0, delay)
     q = [1 / p.theta_max**2, 1 / p.phi_max**2, 1 / p.theta_dot_max**2, 1 / p.phi_dot_max**2] + [0.0] * delay
-    Kp = _dlqr(Ad, Bd, np.diag(q), np.array([[1 / p.u_max**2]]))[0]
+    Kp = dlqr(Ad, Bd, np.diag(q), np.array([[1 / p.u_max**2]])).K[0]
     Rp = np.diag([q_enc, max(sp.tilt_noise_std, 1e-4) ** 2, g2])
-    Lp = _kalman(Ad, Bd, _planar_outputs(delay), Rp, p.input_noise_std**2)
+    Lp = kalman_current(Ad, _planar_outputs(delay), _input_noise(Bd, p.input_noise_std**2), Rp).L
     Ay, By = _yaw_model(robot, T0, delay)
     qy = [1 / p.psi_max**2, 1 / p.psi_dot_max**2] + [0.0] * delay
-    Ky = _dlqr(Ay, By, np.diag(qy), np.array([[1 / p.ut_max**2]]))[0]
+    Ky = dlqr(Ay, By, np.diag(qy), np.array([[1 / p.ut_max**2]])).K[0]
     Ry = np.diag([2 * q_enc, g2])  # theta_r - theta_l: two quantised encoders
-    Ly = _kalman(Ay, By, _yaw_outputs(robot, delay), Ry, p.input_noise_std**2)
+    Ly = kalman_current(Ay, _yaw_outputs(robot, delay), _input_noise(By, p.input_noise_std**2), Ry).L
     return Stabilizer(robot, T0, delay, Kp, Lp, Ky, Ly)

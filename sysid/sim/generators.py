@@ -23,9 +23,10 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg, signal
+from scipy import signal
 
 from ..data import IOData
+from ..design.riccati import dlqr, kalman_current
 from ..errors import InputError
 from ..models.process import first_order_zoh
 from .excitation import prbs
@@ -75,6 +76,11 @@ def _stable(p):
     return bool(np.all(np.abs(r) < 1.0))
 
 
+STATE_NOISE_FLOOR = 1e-12
+"""Process-noise variance :func:`lqg_controller`'s filter adds on every state: it keeps the
+Riccati equation well posed for states the input channel does not reach (the delay of ``B``)."""
+
+
 def lqg_controller(A, B, F=(1.0,), *, rho=1.0, q_input=1.0, r_meas=1.0, q_state=0.0):
     """A stabilising LQG output-feedback controller for the plant ``B / (A F)``.
 
@@ -96,10 +102,9 @@ def lqg_controller(A, B, F=(1.0,), *, rho=1.0, q_input=1.0, r_meas=1.0, q_state=
     with warnings.catch_warnings():  # leading zeros of B (the delay) are expected here
         warnings.simplefilter("ignore", signal.BadCoefficients)
         Ad, Bd, Cd, _ = signal.tf2ss(num, den)
-    P = linalg.solve_discrete_are(Ad, Bd, Cd.T @ Cd + q_state * np.eye(len(Ad)), np.array([[rho]]))
-    K = np.linalg.solve(rho + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
-    S = linalg.solve_discrete_are(Ad.T, Cd.T, q_input * Bd @ Bd.T + 1e-12 * np.eye(len(Ad)), np.array([[r_meas]]))
-    L = Ad @ S @ Cd.T / (Cd @ S @ Cd.T + r_meas)
+    K = dlqr(Ad, Bd, Cd.T @ Cd + q_state * np.eye(len(Ad)), np.array([[rho]])).K
+    kf = kalman_current(Ad, Cd, q_input * Bd @ Bd.T + STATE_NOISE_FLOOR * np.eye(len(Ad)), np.array([[r_meas]]))
+    L = kf.predictor_gain(Ad)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", signal.BadCoefficients)
         Kn, Kd = signal.ss2tf(Ad - Bd @ K - L @ Cd, L, K, np.zeros((1, 1)))
