@@ -28,17 +28,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import sysid  # noqa: E402
+from sysid.models.frequency import poly_response, tf_response  # noqa: E402
 from sysid.sim.generators import closed_loop_poly  # noqa: E402
 from truths import (ARMAX_A, ARMAX_B, ARMAX_C, ARMAX_CONTROLLER, BJ_B, BJ_C, BJ_CONTROLLER,  # noqa: E402
                     BJ_D, BJ_F)
 
 TS = 0.005
 W = np.geomspace(0.5, 0.9 * np.pi / TS, 60)
-
-
-def g_true(num, den):
-    z1 = np.exp(-1j * W * TS)
-    return np.polyval(np.asarray(num)[::-1], z1) / np.polyval(np.asarray(den)[::-1], z1)
 
 
 def g_err(G, Gt):
@@ -75,9 +71,7 @@ def sippy_fit(kind, mode, d):
                                       max_iterations=200)
         else:
             m = system_identification(y, u, "BJ", BJ_orders=[3, 3, 3, 7, 1], tsample=TS, max_iterations=200)
-    num, den = np.ravel(m.G.num[0][0]), np.ravel(m.G.den[0][0])
-    z = np.exp(1j * W * TS)
-    return np.polyval(num, z) / np.polyval(den, z)
+    return tf_response(np.ravel(m.G.num[0][0]), np.ravel(m.G.den[0][0]), W, TS)  # descending powers of z
 
 
 def main(argv=None):
@@ -93,9 +87,9 @@ def main(argv=None):
         have_sippy = False
     sizes = [n for n in (1_000, 10_000, 24_000, 100_000, 1_000_000) if n <= args.max_n]
     truths = {
-        "ARMAX": (dict(A=ARMAX_A, B=ARMAX_B, C=ARMAX_C, controller=ARMAX_CONTROLLER), g_true(ARMAX_B, ARMAX_A),
+        "ARMAX": (dict(A=ARMAX_A, B=ARMAX_B, C=ARMAX_C, controller=ARMAX_CONTROLLER), poly_response(ARMAX_B, ARMAX_A, W, TS),
                   np.r_[ARMAX_A[1:], ARMAX_B[3:], ARMAX_C[1:]]),
-        "BJ": (dict(B=BJ_B, F=BJ_F, C=BJ_C, D=BJ_D, controller=BJ_CONTROLLER), g_true(BJ_B, BJ_F),
+        "BJ": (dict(B=BJ_B, F=BJ_F, C=BJ_C, D=BJ_D, controller=BJ_CONTROLLER), poly_response(BJ_B, BJ_F, W, TS),
                np.r_[BJ_B[1:], BJ_C[1:], BJ_D[1:], BJ_F[1:]]),
     }
     print(f"{'model':<6} {'tool':<12} {'N':>9} {'time s':>8} {'us/sample':>9} {'peak MB':>8} {'iter':>5} "

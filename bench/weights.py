@@ -37,6 +37,7 @@ sys.path.insert(0, str(ROOT))
 
 import sysid  # noqa: E402
 from sysid.identify import _SIGNALS, UncertaintyOptions, model_weights  # noqa: E402
+from sysid.models.frequency import poly_response, tf_response  # noqa: E402
 from sysid.uncertainty import fit_weight, model_error_model, nominal_response, uncertainty  # noqa: E402
 
 
@@ -59,7 +60,7 @@ def reference_fit_weight(omega, env, *, order=2, domain="continuous", Ts=None):
 
     def resid(x):
         num, den = tf(x)
-        r = np.log(np.abs(np.polyval(num, 1j * w) / np.polyval(den, 1j * w))) - loge
+        r = np.log(np.abs(tf_response(num, den, w))) - loge
         return np.where(r < 0, 30.0 * r, r)
 
     lo = np.r_[loge.min() - 20, np.full(2 * order, np.log(w[0] / 100))]
@@ -69,10 +70,7 @@ def reference_fit_weight(omega, env, *, order=2, domain="continuous", Ts=None):
     num, den = tf(min(sols, key=lambda r: r.cost).x)
     if domain == "discrete":
         num, den = signal.bilinear(num, den, fs=1.0 / Ts)
-        x = np.exp(1j * omega * Ts)
-    else:
-        x = 1j * omega
-    mag = np.abs(np.polyval(num, x) / np.polyval(den, x))
+    mag = np.abs(tf_response(num, den, omega, Ts if domain == "discrete" else None))
     mag = mag * np.max(env / mag) * (1 + 1e-9)
     ratio = mag / env
     return mag, float(np.median(ratio)), float(np.max(ratio))
@@ -160,9 +158,8 @@ def coverage_table(seeds):
                 w, _ = uncertainty(r, data=d)
                 om = w.frequencies
                 b = (om >= 0.5) & (om <= 0.8 * np.pi / Ts)
-                z1 = np.exp(-1j * om * Ts)
                 G0 = nominal_response(r, om)
-                rel = np.abs(np.polyval(B[::-1], z1) / np.polyval(F[::-1], z1) - G0) / np.abs(G0)
+                rel = np.abs(poly_response(B, F, om, Ts) - G0) / np.abs(G0)
                 wv = fit_weight(om, w.variance_envelope, order=2)
                 cv.append(np.mean(rel[b] <= wv.magnitude(om)[b]))
                 cs.append(np.mean(rel[b] <= w.magnitude(om)[b]))

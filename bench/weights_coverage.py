@@ -54,8 +54,7 @@ def one_draw(model, seed, options):
                             kind=options.kind, confidence=options.confidence, n_samples=options.n_samples,
                             seed=options.seed)
     t = draw.truth
-    z1 = np.exp(-1j * OMEGA * TS)
-    G_true = np.polyval(t.B[::-1], z1) / (np.polyval(t.A[::-1], z1) * np.polyval(t.F[::-1], z1))
+    G_true = sysid.PolynomialModel(A=t.A, B=t.B, F=t.F, Ts=TS).freqresp(OMEGA)["response"]
     G0 = nominal_response(result, OMEGA)
     rel = np.abs(G_true - G0) / np.abs(G0)
     W = weight.magnitude(OMEGA)

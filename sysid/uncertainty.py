@@ -37,6 +37,8 @@ from scipy import linalg, optimize, signal, stats
 
 from .errors import DataError, InputError, check_choice
 from .estimate.threads import single_blas_thread
+from .models.frequency import poly_response, poly_values, tf_response, unit_delay
+from .models.polynomial import PolynomialModel
 from .models.process import first_order_zoh
 
 __all__ = ["UncertaintyWeight", "ModelErrorModel", "frequency_grid", "sampled_responses", "envelope",
@@ -53,23 +55,23 @@ def frequency_grid(Ts, *, n=200, w_min=None):
     return np.geomspace(w_min or nyq * 1e-4, 0.999 * nyq, n)
 
 
-def _poly_response(spec, theta, z1):
+def _poly_response(spec, theta, omega, Ts):
+    """``B / (A F)`` on the unit circle of the polynomial model with parameters ``theta``."""
     A, B, _, _, F = spec.unpack(theta)
-    return np.polyval(B[::-1], z1) / (np.polyval(A[::-1], z1) * np.polyval(F[::-1], z1))
+    return PolynomialModel(A=A, B=B, F=F, Ts=Ts).freqresp(omega)["response"]
 
 
-def _process_response(K, T, delay, Ts, z1):
-    B, F = first_order_zoh(K, T, delay, Ts)
-    return np.polyval(B[::-1], z1) / np.polyval(F[::-1], z1)
+def _process_response(K, T, delay, Ts, omega):
+    """The ZOH model of ``K e^{-delay p} / (T p + 1)`` on the unit circle."""
+    return poly_response(*first_order_zoh(K, T, delay, Ts), omega, Ts)
 
 
 def nominal_response(result, omega, *, input=0):
     """``G0(e^{j w Ts})`` of a PEMResult or ProcessResult (input ``input`` of a process model)."""
-    z1 = np.exp(-1j * omega * result.model.Ts)
-    if hasattr(result, "spec"):
-        return _poly_response(result.spec, result.model.parameters, z1)
     m = result.model
-    return _process_response(m.K[input], m.T[input], m.delay[input], m.Ts, z1)
+    if hasattr(result, "spec"):
+        return m.freqresp(omega)["response"]
+    return m.freqresp(omega, input=input, domain="discrete")
 
 
 def _gaussian_draws(rng, mean, cov, n):
@@ -105,18 +107,17 @@ def sampled_responses(result, omega, *, n_samples=200, seed=0, input=0):
     if m.cov is None:
         raise InputError("sampling needs the parameter covariance; the model has none")
     rng = np.random.default_rng(seed)
-    z1 = np.exp(-1j * omega * m.Ts)
     if hasattr(result, "spec"):
         theta = m.parameters
         draws = _gaussian_draws(rng, theta, m.cov, n_samples)
-        return np.array([_poly_response(result.spec, th, z1) for th in draws])
+        return np.array([_poly_response(result.spec, th, omega, m.Ts) for th in draws])
     mean = np.array([m.K[input], m.T[input]])
     cov = m.cov[2 * input : 2 * input + 2, 2 * input : 2 * input + 2]
     out = []
     while len(out) < n_samples:
         K, T = _gaussian_draws(rng, mean, cov, 1)[0]
         if T > 0:  # a time constant is positive: draws beyond are rejected
-            out.append(_process_response(K, T, m.delay[input], m.Ts, z1))
+            out.append(_process_response(K, T, m.delay[input], m.Ts, omega))
     return np.array(out)
 
 
@@ -323,7 +324,7 @@ class ModelErrorModel:
             ``A_hat`` are held fixed).
         """
         omega = np.atleast_1d(np.asarray(omega, float))
-        z1 = np.exp(-1j * omega * self.Ts)
+        z1 = unit_delay(omega, self.Ts)
         nu = len(self.poles)
         if not 0 <= input < nu:
             raise InputError(f"input must be in 0..{nu - 1}, got {input}")
@@ -337,7 +338,8 @@ class ModelErrorModel:
         Phi[:, off + input + nu * np.arange(self.n_fir)] = z1[:, None] ** np.arange(1, self.n_fir + 1)
         num, den = (np.asarray(p, float) for p in self.H0)
         fac = np.asarray(self.input_factor, float)
-        Phi *= (np.polyval(num[::-1], z1) * np.polyval(fac[::-1], z1) / np.polyval(den[::-1], z1))[:, None]
+        Phi *= (poly_values(num, omega, self.Ts) * poly_values(fac, omega, self.Ts)
+                / poly_values(den, omega, self.Ts))[:, None]
         Gr = np.stack((Phi.real, Phi.imag), axis=1)
         if self.cov_factor is not None:  # cov = S S': sums of squares, no cancellation when ill-conditioned
             GS = Gr @ self.cov_factor
@@ -730,9 +732,8 @@ class UncertaintyWeight:
 
     def magnitude(self, omega):
         """|W| at ``omega`` (rad/s)."""
-        omega = np.asarray(omega, float)
-        x = 1j * omega if self.domain == "continuous" else np.exp(1j * omega * self.Ts)
-        return np.abs(np.polyval(self.numerator, x) / np.polyval(self.denominator, x))
+        return np.abs(tf_response(self.numerator, self.denominator, omega,
+                                  self.Ts if self.domain == "discrete" else None))
 
     def to_control(self):
         """The weight as ``control.TransferFunction`` (dt = Ts when discrete)."""
@@ -980,10 +981,7 @@ def fit_weight(omega, env, *, order=2, domain="continuous", Ts=None, confidence=
     if domain == "discrete":
         num, den = signal.bilinear(num, den, fs=1.0 / Ts)
         num, den = np.atleast_1d(num) / den[0], np.atleast_1d(den) / den[0]
-        x = np.exp(1j * omega * Ts)
-    else:
-        x = 1j * omega
-    mag = np.abs(np.polyval(num, x) / np.polyval(den, x))
+    mag = np.abs(tf_response(num, den, omega, Ts if domain == "discrete" else None))
     scale = float(np.max(env[ok] / mag[ok])) * (1 + 1e-9)
     num = num * scale
     ratio = mag[ok] * scale / env[ok]

@@ -16,6 +16,7 @@ import pytest
 from scipy import signal
 
 import sysid
+from sysid.models.frequency import poly_response
 from sysid.models.process import first_order_zoh
 from sysid.sim.generators import closed_loop_poly, prbs
 from sysid.uncertainty import (ModelErrorModel, model_error_model, nominal_response, structural_envelope,
@@ -45,8 +46,7 @@ def data(B, F, loop, seed):
 
 
 def true_relative_error(result, B, F, omega):
-    z1 = np.exp(-1j * omega * TS)
-    Gt = np.polyval(B[::-1], z1) / np.polyval(F[::-1], z1)
+    Gt = poly_response(B, F, omega, TS)
     G0 = nominal_response(result, omega)
     return np.abs(Gt - G0) / np.abs(G0)
 
@@ -123,10 +123,9 @@ def test_a_known_error_in_the_basis_is_recovered():
     mem = model_error_model(nominal, d)
     assert isinstance(mem, ModelErrorModel) and mem.na == 0 and mem.n_rep == 1 and mem.n_fir == 2
     om = np.geomspace(0.1, 600, 50)
-    z1 = np.exp(-1j * om * TS)
     for i, (b, f) in enumerate(G_eps):
         G, cov = mem.response(om, input=i)
-        np.testing.assert_allclose(G, np.polyval(b[::-1], z1) / np.polyval(f[::-1], z1), rtol=1e-4, atol=1e-7)
+        np.testing.assert_allclose(G, poly_response(b, f, om, TS), rtol=1e-4, atol=1e-7)
         assert cov.shape == (50, 2, 2) and np.all(np.linalg.eigvalsh(cov) > -1e-20)
         bound, est = mem.bound(om, input=i)
         assert np.all(bound >= est) and np.allclose(est, np.abs(G))

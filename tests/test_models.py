@@ -143,3 +143,21 @@ def test_fit_percent_and_information_criteria():
     assert fpe(V, p, N) == pytest.approx(V * 203 / 197)
     assert aic(V, p, N) == pytest.approx(N * np.log(V) + 2 * p + N * (np.log(2 * np.pi) + 1))
     assert bic(V, p, N) - aic(V, p, N) == pytest.approx(p * np.log(N) - 2 * p)
+
+
+def test_frequency_helpers_against_closed_forms():
+    from sysid.models.frequency import poly_response, poly_values, tf_response, unit_delay
+
+    Ts, w = 0.005, np.array([0.0, 0.3, 30.0, 300.0, np.pi / 0.005])
+    q1 = np.cos(w * Ts) - 1j * np.sin(w * Ts)  # q^-1 on the unit circle, written out
+    np.testing.assert_allclose(unit_delay(w, Ts), q1, rtol=1e-15)
+    np.testing.assert_allclose(poly_values([1.0, 2.0, 3.0], w, Ts), 1 + 2 * q1 + 3 * q1**2, rtol=1e-14)
+    # a delayed first-order filter b q^-2 / (1 - a q^-1), and scipy's freqz as a second opinion
+    a, b = 0.9, 0.25
+    G = poly_response([0.0, 0.0, b], [1.0, -a], w, Ts)
+    np.testing.assert_allclose(G, b * q1**2 / (1 - a * q1), rtol=1e-13)
+    np.testing.assert_allclose(G, signal.freqz([0.0, 0.0, b], [1.0, -a], worN=w * Ts)[1], rtol=1e-13)
+    assert G[0] == pytest.approx(b / (1 - a))  # DC gain
+    # descending powers: K / (T s + 1) at s = j w, and the same filter as b z^-1 ... in z
+    np.testing.assert_allclose(tf_response([2.0], [0.1, 1.0], w), 2.0 / (0.1j * w + 1), rtol=1e-15)
+    np.testing.assert_allclose(tf_response([b], [1.0, -a, 0.0], w, Ts), G, rtol=1e-13)

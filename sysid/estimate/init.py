@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
+from ..models.frequency import poly_response, poly_values, unit_delay
 from .engine import reflect, scaled_r_factor
 
 __all__ = ["arx_ls", "long_arx_order", "hannan_rissanen", "sk_fit", "arma_hr", "initial_theta"]
@@ -112,11 +113,11 @@ def sk_fit(num, den, nb, nf, nk, Ts, weights_omega, weights, iterations=10):
     Sanathanan-Koerner: minimise ``sum w |F G - B|^2 / |F_prev|^2`` repeatedly.
     """
     omega = weights_omega
-    z1 = np.exp(-1j * omega * Ts)
-    G = np.polyval(np.asarray(num)[::-1], z1) / np.polyval(np.asarray(den)[::-1], z1)
+    z1 = unit_delay(omega, Ts)
+    G = poly_response(num, den, omega, Ts)
     F = np.r_[1.0, np.zeros(nf)]
     for _ in range(iterations):
-        Fw = np.polyval(F[::-1], z1)
+        Fw = poly_values(F, omega, Ts)
         wt = np.sqrt(weights) / np.abs(Fw)
         # F G - B = G + sum f_i z^-i G - sum b_j z^-(nk+j-1)  -> linear in (f, b)
         cols = [G * z1**i for i in range(1, nf + 1)] + [-(z1 ** (nk + j)) for j in range(nb)]

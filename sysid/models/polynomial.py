@@ -22,6 +22,7 @@ import numpy as np
 from scipy import signal, stats
 
 from ..errors import DataError, InputError
+from .frequency import poly_values, unit_delay
 
 __all__ = ["PolynomialModel", "check_siso"]
 
@@ -214,12 +215,7 @@ class PolynomialModel:
             covariance (first-order delta method).
         """
         omega = np.atleast_1d(np.asarray(omega, float))
-        z1 = np.exp(-1j * omega * self.Ts)  # q^-1 on the unit circle
-
-        def ev(p):
-            return np.polyval(p[::-1], z1)
-
-        Aw, Bw, Fw = ev(self.A), ev(self.B), ev(self.F)
+        Aw, Bw, Fw = (poly_values(p, omega, self.Ts) for p in (self.A, self.B, self.F))
         G = Bw / (Aw * Fw)
         out = {"omega": omega, "response": G, "magnitude": np.abs(G), "phase": np.unwrap(np.angle(G))}
         if confidence is None:
@@ -228,6 +224,7 @@ class PolynomialModel:
             raise InputError("confidence bounds need a parameter covariance (the model has none)")
         if not 0 < confidence < 1:
             raise InputError(f"confidence must be in (0, 1), got {confidence}")
+        z1 = unit_delay(omega, self.Ts)
         dG = np.zeros((len(self.parameter_names), len(omega)), dtype=complex)
         for j, name in enumerate(self.parameter_names):
             poly, i = name[0], int(name[1:])

@@ -8,6 +8,7 @@ import numpy as np
 from scipy import signal
 
 from ..errors import InputError, check_choice
+from .frequency import poly_response
 
 __all__ = ["first_order_zoh", "first_order_zoh_derivative", "ProcessModel"]
 
@@ -171,9 +172,7 @@ class ProcessModel:
         omega = np.atleast_1d(np.asarray(omega, float))
         if domain == "continuous":
             return self.K[input] * np.exp(-1j * omega * self.delay[input]) / (1j * omega * self.T[input] + 1)
-        B, F = self.discrete(input)
-        z1 = np.exp(-1j * omega * self.Ts)
-        return np.polyval(B[::-1], z1) / np.polyval(F[::-1], z1)
+        return poly_response(*self.discrete(input), omega, self.Ts)
 
     def to_control(self, input=0, *, discrete=False):
         """``K/(T s + 1)`` as ``control.TransferFunction`` (the delay is not included: see ``delay``),
