@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from sysid import LogFormatError, OptionError, ReadOptions, read_log, read_logs
-from conftest import make_log, row
+from sysid import InputError, LogFormatError, OptionError, ReadOptions, read_log, read_logs
+from conftest import HEADER, make_log, row
 
 OPT = ReadOptions(min_segment_s=0.0)
 
@@ -483,3 +483,125 @@ def test_vectorised_ordering_matches_the_rule_row_by_row():
         assert _out_of_place(arrival) == len(arrival) - _lis(arrival.tolist()), trial
         perm = rng.permutation(n)
         assert _out_of_place(perm) == n - _lis(perm.tolist())
+
+
+def _log_of(tmp_path, name, seqs, ts=None, *, t=True):
+    """A log of the given counters (rows k = 0, 1, ...); t per row from ``ts`` (default k * Ts)."""
+    lines = []
+    for k, s in enumerate(seqs):
+        f = row(s, k).split(",")
+        if ts is not None:
+            f[1] = f"{ts[k]:.6f}"
+        lines.append(",".join(f if t else f[:1] + f[2:]))
+    header = None if t else "seq,u1,u2,theta1_dot,theta2_dot,phi_dot,psi_dot"
+    return make_log(tmp_path / name, lines, **({} if t else {"header": header}))
+
+
+OPT01 = ReadOptions(min_segment_s=0.1)
+
+
+@pytest.mark.parametrize("with_t", [True, False])
+def test_a_retransmitted_block_is_duplicates_not_a_reboot(tmp_path, with_t):
+    """300 packets sent again (same bytes) were read as a reboot: a used segment of copies fed to
+    identification twice, and 100 invented missing samples."""
+    lines = [row(k, k) for k in range(3000)]
+    lines = lines[:1200] + lines[800:1100] + lines[1200:]
+    if not with_t:
+        lines = [",".join(ln.split(",")[:1] + ln.split(",")[2:]) for ln in lines]
+    p = make_log(tmp_path / "d.csv", lines, **({} if with_t else {"header": "seq,u1,u2,theta1_dot,theta2_dot,phi_dot,psi_dot"}))
+    r = read_log(p, options=OPT01).report
+    assert (r.duplicates, r.kept, r.missing_samples, r.counter_restarts, len(r.segments)) == (300, 3000, 0, (), 1)
+    check_accounting(r)
+
+
+def test_one_corrupted_time_stamp_does_not_move_the_log(tmp_path):
+    """A bit error in one t value (counters fine) was read as a 65,536-sample gap with the counter
+    wrapped; the clock must agree with the counter on both sides of a jump before it is trusted."""
+    for bad in (335.0, 1e5, -1e6):
+        ts = [k * 0.005 for k in range(3000)]
+        ts[1500] = bad
+        r = read_log(_log_of(tmp_path, "g.csv", list(range(3000)), ts), options=OPT01).report
+        assert (r.missing_samples, r.counter_restarts, len(r.segments)) == (0, (), 1), bad
+
+
+@pytest.mark.parametrize("lost, tail", [(33000, 5), (70000, 4)])
+def test_a_long_gap_near_the_end_is_measured_with_few_rows_after_it(tmp_path, lost, tail):
+    ks = list(range(1000, 3000)) + [3000 + lost + k for k in range(tail)]
+    r = read_log(_log_of(tmp_path, "g.csv", [k % 65536 for k in ks], [k * 0.005 for k in ks]), options=ReadOptions(min_segment_s=0)).report
+    assert (r.missing_samples, r.reordered, [s.length for s in r.segments]) == (lost, 0, [2000, tail])
+    assert r.segments[1].start == 2000 + lost
+
+
+@pytest.mark.parametrize("with_t", [True, False])
+def test_two_adjacent_corrupted_counters_are_two_corrupt_lines(tmp_path, with_t):
+    s = list(range(3000))
+    s[1000], s[1001] = 9000, 17000
+    r = read_log(_log_of(tmp_path, "c.csv", s, t=with_t), options=OPT01).report
+    assert [c.line for c in r.corrupt_lines] == [1004, 1005] and all("corrupted counter" in c.reason for c in r.corrupt_lines)
+    assert (r.missing_samples, r.counter_restarts, len(r.segments)) == (2, (), 2)
+    check_accounting(r)
+
+
+@pytest.mark.parametrize("with_t", [True, False])
+@pytest.mark.parametrize("where", ["first", "last"])
+def test_a_corrupted_counter_on_the_first_or_last_row_is_a_corrupt_line(tmp_path, with_t, where):
+    s = list(range(1, 3001))
+    s[0 if where == "first" else -1] = 9000
+    r = read_log(_log_of(tmp_path, "c.csv", s, t=with_t), options=OPT01).report
+    assert [c.line for c in r.corrupt_lines] == [4 if where == "first" else 3003]
+    assert (r.missing_samples, r.counter_restarts, len(r.segments)) == (0, (), 1)
+
+
+def test_reboots_the_time_column_reveals(tmp_path):
+    """A reboot onto a higher counter while t restarts (read as 2,000 lost samples); two sessions
+    where both counter and clock went back by different amounts (read as one segment with the
+    new rows dropped as conflicts); a reboot with only 6 rows after it at the end of the file."""
+    cases = {
+        "higher": (list(range(3000)) + list(range(5000, 6000)), [k * 0.005 for k in range(3000)] + [k * 0.005 for k in range(1000)]),
+        "spliced": (list(range(20, 400)) + list(range(0, 400)), [k * 0.005 for k in range(380)] + [k * 0.005 for k in range(400)]),
+        "short_tail": (list(range(3000)) + list(range(6)), [k * 0.005 for k in range(3000)] + [k * 0.005 for k in range(6)]),
+    }
+    for name, (seqs, ts) in cases.items():
+        r = read_log(_log_of(tmp_path, f"{name}.csv", seqs, ts), options=ReadOptions(min_segment_s=0)).report
+        n_first = len(seqs) - (1000 if name == "higher" else 400 if name == "spliced" else 6)
+        assert r.counter_restarts == (3 + n_first + 1,), name
+        assert (r.kept, r.missing_samples, r.conflicts) == (len(seqs), 0, 0), name
+        check_accounting(r)
+
+
+def test_the_same_log_through_a_hard_link_or_as_a_copy_is_refused(tmp_path):
+    import os
+    import shutil
+
+    a = make_log(tmp_path / "a.csv", [row(k, k) for k in range(300)])
+    os.link(a, tmp_path / "h.csv")
+    shutil.copy(a, tmp_path / "c.csv")
+    with pytest.raises(InputError, match="given twice"):
+        read_logs([a, tmp_path / "h.csv"])
+    with pytest.raises(InputError, match="c.csv: has the same content as"):
+        read_logs([a, tmp_path / "c.csv"])
+
+
+def test_odd_bytes_and_headers(tmp_path):
+    """One NUL byte near the top is one corrupt line, not a 'binary file'; a header may name a
+    column 'temp (C)' or 'Temperatur_°C'; a header that is a data row names the column; a CR
+    file with one stray LF is one corrupt line; a break character ending the last line makes it
+    corrupt as elsewhere; the same Ts written twice in two spellings is one Ts."""
+    lines = [row(k, k) for k in range(300)]
+    nul = lines.copy()
+    nul[3] = nul[3][:5] + "\x00" + nul[3][5:]
+    r = read_log(make_log(tmp_path / "n.csv", nul), options=OPT).report
+    assert [c.line for c in r.corrupt_lines] == [7] and r.kept == 299
+    for extra in ("temp (C)", "Temperatur_°C"):
+        lg = read_log(make_log(tmp_path / "x.csv", [ln + ",21.5" for ln in lines], header=HEADER + "," + extra), options=OPT)
+        assert lg.report.kept == 300 and extra in lg.segments[0].signals
+    with pytest.raises(LogFormatError, match=r"column 1 is '0'"):
+        read_log(make_log(tmp_path / "d.csv", lines, header=lines[0]), options=OPT)
+    cr = ("# Ts: 0.005\r# experiment: balance\r" + HEADER + "\r" + "\r".join(lines) + "\r").replace(lines[100], lines[100][:8] + "\n" + lines[100][8:])
+    (tmp_path / "cr.csv").write_bytes(cr.encode())
+    r = read_log(tmp_path / "cr.csv", options=OPT).report
+    assert [c.line for c in r.corrupt_lines] == [104] and r.kept == 299
+    (tmp_path / "v.csv").write_bytes(make_log(tmp_path / "v0.csv", lines).read_bytes().rstrip(b"\n") + b"\x0b\n")
+    assert [c.line for c in read_log(tmp_path / "v.csv", options=OPT).report.corrupt_lines] == [303]
+    p = make_log(tmp_path / "ts.csv", lines, extra_meta=[("Ts", "0.0050")])
+    assert read_log(p, options=OPT).report.kept == 300

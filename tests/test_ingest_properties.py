@@ -46,14 +46,17 @@ restarts = st.none() | st.tuples(st.floats(0, 1), st.sampled_from(["zero", "back
 
 def _place_restart(plan, restart):
     """The plan index of the restart row and the plan with the faults the reader's promise rules
-    out there replaced by plain rows: the row before it and the restart row are plain, and the
+    out there replaced by plain rows: the two rows before it and the restart row are plain, and the
     10 rows after it count on in steps of 1 to 3 (at most two packets in a row lost or corrupt;
     duplicated, conflicting, swapped or corrupted-counter rows become plain ones; plain rows are
     appended when the plan ends before)."""
     if restart is None:
         return None, plan
-    plan = list(plan) + [("ok", 0)] * max(0, 2 - len(plan))
-    r = 1 + int(restart[0] * (len(plan) - 1))
+    # two plain rows before the restart: a reboot after a single packet cannot be told from a
+    # corrupted first counter, which the reader takes it for
+    plan = list(plan) + [("ok", 0)] * max(0, 3 - len(plan))
+    r = 2 + int(restart[0] * (len(plan) - 2))
+    plan[r - 2] = ("ok", plan[r - 2][1])
     plan[r - 1] = ("ok", plan[r - 1][1])
     if r == len(plan):
         plan.append(("ok", 0))

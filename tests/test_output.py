@@ -1,6 +1,7 @@
 """Result files: JSON and MATLAB copies, all or nothing."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -99,3 +100,47 @@ def test_an_out_folder_that_cannot_be_written_is_bad_input_before_any_work(tmp_p
     assert run.returncode == 2 and "cannot write in" in run.stderr and len(run.stderr.strip().splitlines()) == 1
     assert "fit" not in run.stdout  # nothing was identified
     Path(tmp_path / "ro").chmod(0o755)
+
+
+def test_a_result_folder_holding_a_users_file_is_not_replaced(tmp_path):
+    """A file the earlier run did not write (here the user's log, put into the result folder)
+    was deleted with the folder; such a folder is refused and the file stays."""
+    out = tmp_path / "r"
+    write_results(out, {"ingest.json": {"a": 1}})
+    (out / "mylog.csv").write_text("seq,t\n")
+    with pytest.raises(InputError, match=r"not sysid results \(mylog.csv\)"):
+        write_results(out, {"ingest.json": {"a": 2}})
+    assert (out / "mylog.csv").exists() and json.loads((out / "ingest.json").read_text()) == {"a": 1}
+
+
+def test_the_current_folder_is_not_a_folder_to_replace(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    write_results(tmp_path / "sub", {"x.json": {}})
+    monkeypatch.chdir(tmp_path / "sub")
+    for out in (".", str(tmp_path / "sub"), ".."):
+        with pytest.raises(InputError, match="is the current folder"):
+            check_out_dir(out)
+
+
+def test_an_interrupt_during_the_swap_leaves_no_old_folder(tmp_path, monkeypatch):
+    """SIGINT while the result folder is swapped is deferred until the swap and the removal of
+    the old results are done: the new folder is complete and no '.old' sibling is left."""
+    import os
+    import signal
+
+    from sysid.io import output
+
+    out = tmp_path / "r"
+    write_results(out, {"a.json": {"run": 1}, "figures/f.json": {}})
+    real_rename = os.rename
+
+    def rename_and_interrupt(src, dst):
+        real_rename(src, dst)
+        if Path(dst) == out.absolute():
+            os.kill(os.getpid(), signal.SIGINT)  # arrives inside the deferred section
+
+    monkeypatch.setattr(output.os, "rename", rename_and_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        write_results(out, {"a.json": {"run": 2}})
+    assert json.loads((out / "a.json").read_text()) == {"run": 2} and not (out / "figures").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]

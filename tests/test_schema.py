@@ -101,6 +101,14 @@ def test_windows_count_rows_outside(tmp_path):
         (lambda s: "windows = [1, 2]\n" + s, "windows #1 must be a \\[\\[windows\\]\\] table"),
         (lambda s: s.replace('column = "time_ms"', "column = 5"), "column must be a text"),
         (lambda s: s.replace('column = "vl"', "column = 7"), "column must be a text"),
+        (lambda s: s.replace('column = "vl"', 'column = "vl"\nscale = nan'), r"\[signals.u1\] scale must be a finite"),
+        (lambda s: s.replace('column = "vl"', 'column = "vl"\nscale = inf'), r"\[signals.u1\] scale must be a finite"),
+        (lambda s: s.replace('offset = 0.5', 'offset = inf'), r"\[signals.psi_dot\] offset must be a finite"),
+        (lambda s: s.replace('offset = 0.5', 'offset = nan'), r"\[signals.psi_dot\] offset must be a finite"),
+        (lambda s: s.replace('column = "vl"', 'column = "vl"\nscale = 0'), r"\[signals.u1\] scale must not be 0"),
+        (lambda s: s.replace('scale = 0.001', 'scale = nan'), r"\[time\] scale must be a finite"),
+        (lambda s: s.replace('scale = 0.001', 'scale = inf'), r"\[time\] scale must be a finite"),
+        (lambda s: s.replace('scale = 0.001', 'scale = -0.001'), r"\[time\] scale must be positive"),
     ],
 )
 def test_bad_schemas(tmp_path, edit, match):
@@ -164,3 +172,36 @@ def test_a_schema_that_is_a_folder_or_not_utf8_is_a_schema_error(tmp_path):
     (tmp_path / "bin.toml").write_bytes(b"\xff\xfe[schema]\n")
     with pytest.raises(SchemaError, match="not UTF-8 text.*0xff"):
         load_schema(tmp_path / "bin.toml")
+
+
+def test_a_time_column_in_milliseconds_without_scale_names_the_column(tmp_path):
+    (tmp_path / "s.toml").write_text(SCHEMA.replace("scale = 0.001\n", "", 1))
+    with pytest.raises(SchemaError.__mro__[1], match=r"log.csv: cannot resample from Ts=1 s.*median step of column time_ms: is it in seconds"):
+        read_log(write_foreign(tmp_path / "log.csv", np.arange(0, 4000.0)), schema=tmp_path / "s.toml")
+
+
+def test_one_corrupted_time_stamp_of_a_foreign_log_is_one_corrupt_line(tmp_path):
+    """A bit error in one time stamp invented a 245 s gap, a reordered packet and a one-sample
+    segment; it is one corrupt line with its reason, and the log stays one segment."""
+    t_ms = np.arange(0, 5000.0)
+    t_ms[2500] = 250000.0
+    (tmp_path / "s.toml").write_text(SCHEMA)
+    r = read_log(write_foreign(tmp_path / "log.csv", t_ms), schema=tmp_path / "s.toml",
+                 options=ReadOptions(min_segment_s=0)).report
+    assert [c.line for c in r.corrupt_lines] == [2502] and "corrupted time stamp" in r.corrupt_lines[0].reason
+    assert (r.missing_samples, r.reordered, len(r.segments)) == (1, 0, 2)  # the lost sample splits it
+    assert r.rows == r.kept + r.corrupt
+
+
+def test_a_text_column_the_schema_does_not_map_is_not_read(tmp_path):
+    """A status column ('OK', or a quoted text with a comma) made every row corrupt."""
+    path = write_foreign(tmp_path / "log.csv", np.arange(0, 2000.0))
+    lines = path.read_text().splitlines()
+    lines = [lines[0] + ",status"] + [ln + (',"ok, fine"' if k % 2 else ",OK") for k, ln in enumerate(lines[1:])]
+    path.write_text("\n".join(lines) + "\n")
+    (tmp_path / "s.toml").write_text(SCHEMA)
+    lg = read_log(path, schema=tmp_path / "s.toml", options=ReadOptions(min_segment_s=0))
+    r = lg.report
+    assert (r.kept, r.corrupt) == (2000, 0) and "status" not in lg.segments[0].signals
+    assert any("'status' hold text" in w for w in r.warnings)
+    np.testing.assert_allclose(lg.segments[0].signals["note"], 7.0)  # a numeric extra column is still kept

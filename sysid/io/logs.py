@@ -26,7 +26,9 @@ Link faults are handled in three stages, each of which counts what it does:
 from __future__ import annotations
 
 import bisect
+import hashlib
 import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -96,60 +98,93 @@ class _Break:
     alternative: int = 0
 
 
-def _counter_breaks(seq, *, t=None, Ts=None, confirm=10, far=1000):
+def _counter_breaks(seq, *, t=None, Ts=None, same=None, confirm=10, far=1000):
     """Counter restarts and gaps beyond half the counter range, in file order.
 
-    A restart is a backward jump that the following rows confirm: at least ``confirm`` rows
-    after it count on from the new value (steps of 1 to 3, for lost packets), and either the
-    jump goes back more than ``far`` packets (no link delays a packet by seconds), or it lands
-    on counters already seen since the last restart, within half a counter range (a reboot
-    counting 0, 1, ... again), or the
-    time column goes on forward across it (a block of late packets carries its old, earlier,
-    time stamps).
+    A restart is a backward jump that the following rows confirm: the next ``confirm`` rows (all
+    the rows left, if at least 2, at the end of a file) count on from the new value (steps of 1
+    to 3, for lost packets), and either the jump goes back more than ``far`` packets (no link
+    delays a packet by seconds), or it lands on counters seen in the last half counter range
+    with other content (a reboot counting 0, 1, ... again; ``same(i, j)`` tells whether rows
+    ``i`` and ``j`` hold the same values: a retransmitted block of copies is duplicates, not a
+    restart), or the time column goes on forward across it (a block of late packets carries its
+    old, earlier, time stamps).
 
-    With a time column (``t`` in seconds, sampling interval ``Ts``), a confirmed jump (backward,
-    or forward by any amount) whose time step is a whole number of periods that agrees with the
-    counter modulo its range is a gap of that many periods: the counter wrapped during it (a
-    33,000-sample gap reads as a jump back of 32,536).  Without one, a restart could as well be
-    such a gap; it is read as a restart and flagged ``ambiguous``.
+    With a time column (``t`` in seconds, sampling interval ``Ts``) whose steps agree with the
+    counter's on both sides of the jump (so that one corrupted time stamp cannot move a whole
+    log), a jump (backward, or forward by any amount) whose time step is a whole number of
+    periods agreeing with the counter modulo its range is a gap of that many periods: the
+    counter wrapped during it (a 33,000-sample gap reads as a jump back of 32,536); and a clock
+    that goes back while the counter jumps on, or by another amount than the counter (late
+    packets carry the time stamps of their counters), is a restart too.  Without a time column, a
+    restart could as well be a gap; it is read as a restart and flagged ``ambiguous``.
     """
     s = np.asarray(seq)
     n = len(s)
     half = SEQ_MODULUS // 2
-    if n < confirm + 2:
+    if n < 4:
         return []
     fwd = np.diff(s)
     fwd %= SEQ_MODULUS  # fwd[i - 1]: counter step from row i - 1 to row i
     cand = np.flatnonzero((fwd >= half) & (fwd < SEQ_MODULUS - 8))  # back further than a late packet goes
     if t is not None:
-        # the counter wrapped during a long gap: the time step is more than half a range off it
-        off = np.diff(np.asarray(t, dtype=float))
+        t = np.asarray(t, dtype=float)
+        # the clock disagrees with the counter by more than a few periods
+        off = np.diff(t)
         off /= Ts
         off -= fwd
         np.abs(off, out=off)
-        cand = np.union1d(cand, np.flatnonzero(off > half))
+        cand = np.union1d(cand, np.flatnonzero(off > 8))
         del off
+
+    def clock_agrees(a, b):
+        """Rows a..b: every time step is the counter's step (to half a period and 1 % drift)."""
+        if b - a < 1:
+            return False
+        dt = np.diff(t[a : b + 1]) / Ts
+        return bool(np.all(np.abs(dt - fwd[a:b]) <= 0.5 + 0.01 * fwd[a:b]))
+
     out = []
     start = 0
     for i in (cand + 1).tolist():
-        if i > n - 1 - confirm:
-            break
-        steps = fwd[i : i + confirm]
+        w = min(confirm, n - 1 - i)  # rows after the jump that must count on
+        if w < 2:
+            continue
+        steps = fwd[i : i + w]
         if not np.all((steps >= 1) & (steps <= 3)):
             continue  # the rows after it do not count on from the new value
         d = int(fwd[i - 1])
-        if t is not None:
-            periods = (float(t[i]) - float(t[i - 1])) / Ts
+        backward = half <= d < SEQ_MODULUS - 8
+        clock = t is not None and clock_agrees(i, i + w) and clock_agrees(max(0, i - 1 - w), i - 1)
+        if clock:
+            periods = (t[i] - t[i - 1]) / Ts
             k = round((periods - d) / SEQ_MODULUS)
             step = d + k * SEQ_MODULUS
             if k >= 0 and step >= half and abs(periods - step) <= max(2.0, 0.02 * abs(periods)):
                 out.append(_Break(i, step))  # a long gap the time stamps measure
                 continue
-            if not half <= d < SEQ_MODULUS - 8:
-                continue  # a late packet, or a forward step the time stamps agree with
+            if not backward and d > 3 and periods < -8:
+                out.append(_Break(i, None))  # the clock restarted, and the counter jumped on
+                start = i
+                continue
+            late = d - SEQ_MODULUS  # a block of late packets carries the time stamps of its counters
+            if backward and abs(periods - late) > 2 + 0.02 * abs(late):
+                out.append(_Break(i, None))  # both went back, by different amounts: a reboot
+                start = i
+                continue
+        if not backward:
+            continue
         back = SEQ_MODULUS - d
         recent = s[max(start, i - half) : i]  # counters of the current wrap cycle
-        collides = int(np.isin(s[i : i + confirm], recent).sum()) >= confirm // 2
+        hits, copies = 0, 0
+        for j in range(i, i + w + 1):
+            seen = np.flatnonzero(recent == s[j])
+            if len(seen):
+                hits += 1
+                copies += same is not None and same(max(start, i - half) + int(seen[-1]), j)
+        if copies > w // 2:
+            continue  # a retransmitted block: duplicates of packets already read
+        collides = hits - copies > w // 2
         time_on = t is not None and t[i] > t[i - 1]
         if back > far or collides or time_on:
             out.append(_Break(i, None, ambiguous=t is None, alternative=d - 1))
@@ -176,7 +211,7 @@ def _break_warnings(breaks, seq, lines):
     return out
 
 
-def _lone_counters(seq, *, t=None, far=8):
+def _lone_counters(seq, *, t=None, far=8, run=3):
     """Rows whose counter disagrees with both neighbours, which agree with each other.
 
     A row between counters ``k`` and ``k + 2`` whose own counter is more than ``far`` away from
@@ -187,10 +222,16 @@ def _lone_counters(seq, *, t=None, far=8):
     flagged.  With a time column the row's own time stamp must also put it between its
     neighbours (an early packet carries its own, later, time), and the neighbours may then be
     up to four apart (a lost or swapped packet next to the corrupted one).
+
+    Up to ``run`` corrupted counters in a row are judged against the nearest rows that are not
+    suspect (so two adjacent bad digits are two corrupt lines, while a real row between two
+    corrupted counters stays); the first and the last row are judged against the two rows
+    next to them.
     """
     s = np.asarray(seq)
-    out = np.zeros(len(s), dtype=bool)
-    if len(s) < 3:
+    n = len(s)
+    out = np.zeros(n, dtype=bool)
+    if n < 3:
         return out
 
     def dist(d):
@@ -208,6 +249,15 @@ def _lone_counters(seq, *, t=None, far=8):
         # the time stamp confirms the row's place, so a lost or swapped neighbour may be next to it
         return ok and b - a <= skip <= b - a + 2 and t[a] < t[i] < t[b]
 
+    def lone_end(i, a, b):
+        """The first (last) row i against the next (previous) two, a and b, which count on."""
+        if dist(s[i] - s[a]) <= far or (s[b] - s[a]) % SEQ_MODULUS != (1 if b > a else SEQ_MODULUS - 1):
+            return False
+        if t is None:
+            return True
+        step = t[b] - t[a]  # one period, signed: the row's time stamp must continue the pair's
+        return abs(t[i] - t[a] - (t[a] - t[b])) <= abs(step) * 0.5 + 1e-12
+
     # first pass vectorised (a log has millions of rows), then each suspect on its own
     jump = np.diff(s)
     jump %= SEQ_MODULUS
@@ -215,18 +265,19 @@ def _lone_counters(seq, *, t=None, far=8):
     jump = jump > far  # the counter moves further than reordering does between these two rows
     near = jump[:-1] & jump[1:]
     del jump
-    suspects = [i for i in (np.flatnonzero(near) + 1).tolist() if lone(i, i - 1, i + 1)]
-    # a real row between two corrupted counters looks lone too: judge every suspect against its
-    # nearest neighbours that are not suspects
+    suspects = (np.flatnonzero(near) + 1).tolist()
     marked = set(suspects)
     for i in suspects:
         a, b = i - 1, i + 1
-        while a in marked:
+        while a in marked and i - a <= run:
             a -= 1
-        while b in marked:
+        while b in marked and b - i <= run:
             b += 1
-        if a >= 0 and b < len(s) and lone(i, a, b):
+        if a >= 0 and b < n and a not in marked and b not in marked and lone(i, a, b):
             out[i] = True
+    if n >= 4:
+        out[0] = lone_end(0, 1, 2)
+        out[-1] = lone_end(n - 1, n - 2, n - 3)
     return out
 
 
@@ -418,7 +469,10 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
     missing, filled, gaps = _gap_index(np.diff(pos), options)
     if forced:
         gaps = np.union1d(gaps, np.asarray(forced, dtype=np.int64))
-    plan = plan_rate(Ts_in, options.Ts, jitter_std=jitter)
+    try:
+        plan = plan_rate(Ts_in, options.Ts, jitter_std=jitter)
+    except InputError as exc:
+        raise LogFormatError(path, f"{exc} (Ts_in from the {sampling['source']}: is it in seconds?)") from None
     bounds = np.concatenate(([0], gaps + 1, [kept]))
     funcs = list(transforms.values()) + [None] * len(extra)  # None: the logged values as they are
     infos, segments = [], []
@@ -486,16 +540,37 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
     return LogData(str(path), experiment, options.Ts, metadata, all_units, tuple(segments), report)
 
 
-def _sampling_from_time(path, t, what):
+def _sampling_from_time(path, t, column):
+    """Median sampling interval and jitter of a foreign log's time column (seconds)."""
     dt = np.diff(t)
     if len(dt) == 0:
-        raise LogFormatError(path, f"one sample only: cannot infer Ts from {what}")
+        raise LogFormatError(path, f"one sample only: cannot infer Ts from time column '{column}'", column=column)
     if np.any(dt <= 0) and np.median(dt) <= 0:
-        raise LogFormatError(path, f"{what} does not increase")
+        raise LogFormatError(path, f"time column '{column}' does not increase", column=column)
     pos = dt[dt > 0]
     med = float(np.median(pos))
+    if not TS_RANGE[0] <= med <= TS_RANGE[1]:
+        raise LogFormatError(path, f"time column '{column}' gives a sampling interval of {med:g} s, outside "
+                                   f"{TS_RANGE[0]:g} to {TS_RANGE[1]:g} s (is it in seconds? the schema's "
+                                   "[time] scale converts it)", column=column)
     normal = pos[pos < 1.5 * med]
     return med, float(normal.std()) if len(normal) > 1 else 0.0
+
+
+def _lone_times(t, Ts, far=8):
+    """Rows whose time stamp is more than ``far`` periods from both neighbours, which are
+    themselves about two periods apart (one corrupted time stamp in a foreign log, which would
+    otherwise invent a long gap and a one-sample segment); the first and last row against the
+    next two."""
+    n = len(t)
+    out = np.zeros(n, dtype=bool)
+    if n < 4:
+        return out
+    jump = np.abs(np.diff(t)) > far * Ts
+    out[1:-1] = jump[:-1] & jump[1:] & (np.abs(t[2:] - t[:-2] - 2 * Ts) <= Ts)
+    out[0] = jump[0] and abs(t[2] - t[1] - Ts) <= 0.5 * Ts
+    out[-1] = jump[-1] and abs(t[-2] - t[-3] - Ts) <= 0.5 * Ts
+    return out
 
 
 def _time_per_period(counters, t):
@@ -528,10 +603,12 @@ def _read_canonical(path, options):
     counters = seq[keep].astype(np.int32)  # 0..65535; narrow arrays: a log has millions of rows
     lone = _lone_counters(counters, t=table.column("t")[keep] if has_t else None)
     if lone.any():
+        n = len(counters)
         for i in np.flatnonzero(lone):
-            corrupt.append(CorruptLine(int(table.line_numbers[keep[i]]),
-                                       f"seq {int(counters[i])} disagrees with both neighbours ({int(counters[i - 1])}, "
-                                       f"{int(counters[i + 1])}): a corrupted counter"))
+            why = (f"disagrees with both neighbours ({int(counters[i - 1])}, {int(counters[i + 1])})" if 0 < i < n - 1
+                   else f"is far from the {'next' if i == 0 else 'previous'} two "
+                        f"({', '.join(str(int(c)) for c in (counters[1:3] if i == 0 else counters[-3:-1]))})")
+            corrupt.append(CorruptLine(int(table.line_numbers[keep[i]]), f"seq {int(counters[i])} {why}: a corrupted counter"))
         keep, counters = keep[~lone], counters[~lone]
     del lone
     warnings = []
@@ -568,7 +645,10 @@ def _read_canonical(path, options):
         if rel >= 0.01:
             warnings.append(f"time column gives a median step of {sampling['t_median_dt']:g} s but Ts is {Ts_in:g} s")
     del per
-    breaks = _counter_breaks(counters, t=t, Ts=sampling.get("t_median_dt", Ts_in))
+    def same(i, j):
+        return bool(np.array_equal(table.values[keep[i]], table.values[keep[j]]))
+
+    breaks = _counter_breaks(counters, t=t, Ts=sampling.get("t_median_dt", Ts_in), same=same)
     del t
     warnings += _break_warnings(breaks, counters, table.line_numbers[keep])
     meta_out = {k: v for k, v in meta.items()}
@@ -587,13 +667,21 @@ def _read_canonical(path, options):
 
 
 def _read_foreign(path, schema, options):
-    table = parse_csv(path, required=schema.required_columns())
+    table = parse_csv(path, required=schema.required_columns(), skip_text_columns=True)
     corrupt = list(table.corrupt)
-    warnings = []
+    warnings = [f"column(s) {', '.join(repr(c) for c in table.skipped_columns)} hold text and are not read "
+                "(the schema does not map them)"] if table.skipped_columns else []
+    lone = np.zeros(len(table.line_numbers), dtype=bool)
     if schema.time_column:
         t = table.column(schema.time_column) * schema.time_scale
-        Ts_in, jitter = _sampling_from_time(path, t, f"time column '{schema.time_column}'")
+        Ts_in, jitter = _sampling_from_time(path, t, schema.time_column)
         sampling = {"source": f"median step of column {schema.time_column}", "Ts_in": Ts_in, "t_jitter_std": jitter}
+        lone = _lone_times(t, Ts_in)
+        corrupt += [CorruptLine(int(table.line_numbers[i]), f"time stamp {t[i]:g} s disagrees with both "
+                                f"neighbours ({t[i - 1]:g}, {t[i + 1]:g} s): a corrupted time stamp")
+                    if 0 < i < len(t) - 1 else
+                    CorruptLine(int(table.line_numbers[i]), f"time stamp {t[i]:g} s is far from the next two "
+                                "rows': a corrupted time stamp") for i in np.flatnonzero(lone)]
     else:
         Ts_in, jitter = schema.Ts, 0.0
         # a row's time is its place among the data lines: a corrupt line at a fixed rate is a
@@ -605,7 +693,8 @@ def _read_foreign(path, schema, options):
         inside[:] = False
         for a, b in schema.windows:
             inside |= (t >= a) & (t <= b)
-    keep = np.flatnonzero(inside)
+    inside[lone] = True  # a corrupt line is counted as corrupt, not as outside the windows
+    keep = np.flatnonzero(inside & ~lone)
     if len(keep) == 0:
         raise LogFormatError(path, f"no rows inside the schema's time windows {list(schema.windows)}")
     transforms = {s: m.apply for s, m in schema.signals.items()}
@@ -613,7 +702,7 @@ def _read_foreign(path, schema, options):
     meta.update({k: v for k, v in table.metadata.items()})
     return _build(
         path, f"schema {schema.name}", table, keep, int((~inside).sum()),
-        order_keys=t[keep] - t[0], unwrap=False, Ts_in=Ts_in, jitter=jitter,
+        order_keys=t[keep] - t[np.argmin(lone)], unwrap=False, Ts_in=Ts_in, jitter=jitter,  # from the first sound row
         signal_cols=[m.column for m in schema.signals.values()], transforms=transforms,
         units=schema.units(), experiment=schema.experiment, metadata=meta, options=options,
         sampling=sampling, warnings=warnings, corrupt=corrupt,
@@ -647,6 +736,36 @@ def read_log(path, *, schema=None, options=None):
     return _read_foreign(path, schema, options)
 
 
+def _refuse_repeats(paths):
+    """The same log twice (by name, link, hard link or an identical copy) would count its samples
+    twice and shrink every standard error by sqrt(2): refuse it."""
+    by_inode, by_content = {}, {}
+    for p in paths:
+        try:
+            st = os.stat(p)
+        except OSError:
+            continue  # the reader says what is wrong with it
+        key = (st.st_dev, st.st_ino)
+        if key in by_inode:
+            raise InputError(f"{p}: given twice (also as {by_inode[key]}); each log may be read once")
+        by_inode[key] = p
+        if stat.S_ISREG(st.st_mode):
+            by_content.setdefault(st.st_size, []).append(p)
+    for same_size in by_content.values():
+        if len(same_size) < 2:
+            continue
+        digests = {}
+        for p in same_size:
+            h = hashlib.blake2b(digest_size=16)
+            with open(p, "rb") as fh:
+                for block in iter(lambda: fh.read(1 << 20), b""):
+                    h.update(block)
+            d = h.digest()
+            if d in digests:
+                raise InputError(f"{p}: has the same content as {digests[d]}; each log may be read once")
+            digests[d] = p
+
+
 def read_logs(paths, *, schema=None, options=None):
     """Read several logs into one :class:`~sysid.data.Dataset`.
 
@@ -666,12 +785,7 @@ def read_logs(paths, *, schema=None, options=None):
     paths = list(paths)
     if not paths:
         raise InputError("no log files given")
-    seen = {}
-    for p in paths:  # the same file twice would count its samples twice (and shrink every std by sqrt 2)
-        key = os.path.realpath(p)
-        if key in seen:
-            raise InputError(f"{p}: given twice (also as {seen[key]}); each log may be read once")
-        seen[key] = p
+    _refuse_repeats(paths)
     options = options or ReadOptions()
     if isinstance(schema, (str, Path)):
         schema = load_schema(schema)

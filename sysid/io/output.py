@@ -17,6 +17,7 @@ import os
 import shutil
 import signal
 import tempfile
+import threading
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -93,9 +94,16 @@ def check_out_dir(out_dir, *, mode="replace"):
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"--out {out_dir}: is a file, expected a folder for the results")
-    if mode == "replace" and out_dir.is_dir() and any(out_dir.iterdir()) and not (out_dir / MARKER).exists():
-        raise InputError(f"--out {out_dir}: the folder holds files that are not sysid results; choose a new or "
-                         "empty folder (a result folder of an earlier run is replaced as a whole)")
+    if mode == "replace" and out_dir.is_dir():
+        if Path.cwd().resolve().is_relative_to(out_dir.resolve()):
+            raise InputError(f"--out {out_dir}: is the current folder (or holds it) and cannot be replaced; "
+                             "choose a sub-folder for the results")
+        foreign = _not_results(out_dir)
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (f" (+{len(foreign) - 3} more)" if len(foreign) > 3 else "")
+            raise InputError(f"--out {out_dir}: the folder holds files that are not sysid results ({shown}); "
+                             "choose a new or empty folder (a result folder of an earlier run is replaced as a "
+                             "whole)")
     parent = out_dir.parent if not out_dir.exists() else out_dir
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
@@ -107,17 +115,40 @@ def check_out_dir(out_dir, *, mode="replace"):
         raise InputError(f"--out {out_dir}: cannot write in {target} ({exc.strerror})") from None
 
 
+def _not_results(folder):
+    """Files in ``folder`` that an earlier run did not write (every file, if it has no marker)."""
+    listed = set()
+    marker = folder / MARKER
+    if marker.is_file():
+        try:
+            listed = set(json.loads(marker.read_text(encoding="utf-8"))["files"]) | {MARKER}
+        except (ValueError, KeyError, TypeError, OSError):
+            listed = set()
+    found = sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if not p.is_dir())
+    return [f for f in found if f not in listed]
+
+
 @contextmanager
 def _no_interrupt():
-    """Defer SIGINT while the result folder is swapped (two renames), where possible."""
-    if hasattr(signal, "pthread_sigmask"):
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-        try:
-            yield
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
-    else:  # pragma: no cover - platforms without signal masks
+    """Defer SIGINT while the result folder is swapped (two renames and removing the old one).
+
+    A Python-level handler records the signal and the interrupt is raised once the swap is done
+    (masking the signal in the main thread is not enough: another thread, such as a BLAS worker,
+    may take it).  Outside the main thread (where handlers cannot be set) nothing is deferred.
+    """
+    if threading.current_thread() is not threading.main_thread():
         yield
+        return
+    caught = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        if callable(previous):
+            previous(signal.SIGINT, None)
+        raise KeyboardInterrupt
 
 
 def _serialise(files):
@@ -195,8 +226,8 @@ def write_results(out_dir, files, *, mode="replace"):
                     os.rmdir(old)
                     os.rename(out_dir, old)
                 os.rename(staging, out_dir)
-            if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
+                if old is not None:  # still deferred: an interrupt now must not leave the old folder
+                    shutil.rmtree(old, ignore_errors=True)
         else:
             out_dir.mkdir(parents=True, exist_ok=True)
             with _no_interrupt():

@@ -10,6 +10,7 @@ from __future__ import annotations
 import codecs
 import csv
 import io
+import itertools
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,13 +22,13 @@ from ..errors import LogFormatError
 
 __all__ = ["CorruptLine", "ParsedTable", "parse_csv"]
 
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\-\[\]/ ]*$")
+_NUMBER = re.compile(r"^[+\-]?(\d+\.?\d*|\.\d+)([eE][+\-]?\d+)?$")  # a field that is a number, not a name
 _META = re.compile(r"^#\s*([^:]+?)\s*:\s*(.*?)\s*$")
 # characters allowed in a numeric data line
 _CLEAN = re.compile(r"^[0-9eE+\-., \t]*$")  # only space and tab: \s would let \v, \f, \x1c, \x85 ... through
 _CLEAN_BLOCK = re.compile(r"[0-9eE+\-., \t\n]*")  # a whole chunk of clean lines
 _UTF8_MULTIBYTE = re.compile(rb"[\xc2-\xdf][\x80-\xbf]|[\xe0-\xef][\x80-\xbf]{2}|[\xf0-\xf4][\x80-\xbf]{3}")
-_BLANK_BYTES = b" \t\r\n\x0b\x0c\x1c\x1d\x1e\x1f"
+_BLANK_BYTES = b" \t\r\n"  # a break character at the end of the last line makes it corrupt, as elsewhere
 _CHUNK = 1 << 20  # bytes decoded and parsed at a time
 
 
@@ -73,6 +74,8 @@ class ParsedTable:
         Skipped data lines.
     n_data_lines : int
         Number of lines after the header (rows plus corrupt).
+    skipped_columns : tuple of str
+        Columns not read because they hold text (``skip_text_columns=True``).
     """
 
     path: str
@@ -84,6 +87,7 @@ class ParsedTable:
     line_numbers: np.ndarray
     corrupt: tuple = field(default_factory=tuple)
     n_data_lines: int = 0
+    skipped_columns: tuple = ()
 
     def column(self, name):
         """Return the values of column ``name`` (1-D float array)."""
@@ -110,15 +114,18 @@ def _scan(path, fh):
     with no valid UTF-8 beyond ASCII is Latin-1.
     """
     head = fh.read(4096)
+    if head.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise LogFormatError(path, "file is UTF-16 text; save it as UTF-8 (or Latin-1) CSV")
     control = sum(1 for b in head if b < 9 or 13 < b < 32 or b == 127)
-    if b"\x00" in head or control > 0.05 * len(head):
+    if control > 0.05 * len(head):  # a stray NUL or control byte is one corrupt line, not a binary file
         raise LogFormatError(
             path, "file is binary, not a CSV text log (found NUL or control bytes in the first 4 KiB)"
         )
     fh.seek(0)
     ascii_only, utf8, multibyte = True, True, head.startswith(b"\xef\xbb\xbf")
     decoder = codecs.getincrementaldecoder("utf-8")()
-    n_lf = n_cr = 0
+    n_lf = n_cr = n_crlf = 0
+    prev_cr = False
     offset, end = 0, 0
     lf_end = cr_end = 0  # line breaks up to the last non-blank byte
     while True:
@@ -136,6 +143,8 @@ def _scan(path, fh):
             multibyte = multibyte or _UTF8_MULTIBYTE.search(block) is not None
         n_lf += block.count(b"\n")
         n_cr += block.count(b"\r")
+        n_crlf += block.count(b"\r\n") + (prev_cr and block.startswith(b"\n"))
+        prev_cr = block.endswith(b"\r")
         content = len(block.rstrip(_BLANK_BYTES))
         if content:
             end = offset + content
@@ -155,7 +164,10 @@ def _scan(path, fh):
         encoding, errors = "utf-8", "surrogateescape"
     else:
         encoding, errors = "latin-1", "strict"
-    sep, breaks = (b"\n", lf_end) if n_lf else (b"\r", cr_end)
+    # a file that ends its lines with a lone CR (old Mac tools) may hold a stray LF: that is one
+    # corrupt line, not the file's line break
+    lone_cr = n_cr - n_crlf
+    sep, breaks = (b"\r", cr_end) if lone_cr > n_lf else (b"\n", lf_end)
     return _Scan(encoding, errors, sep, end, breaks)
 
 
@@ -245,38 +257,85 @@ def _screen(line):
     return f"unparsable number (character {odd!r})", line
 
 
+def _dirty_lines(text):
+    """Indices of the lines of ``text`` that hold a character other than a number's (the clean
+    runs between them are skipped at the regular expression engine's speed)."""
+    out, pos, line, n = [], 0, 0, len(text)
+    while True:
+        end = _CLEAN_BLOCK.match(text, pos).end()
+        if end >= n:
+            return out
+        line += text.count("\n", pos, end)
+        out.append(line)
+        pos = text.find("\n", end) + 1
+        if pos == 0:
+            return out
+        line += 1
+
+
 class _Rows:
     """Numeric rows collected chunk by chunk into one preallocated array (a log has millions)."""
 
-    def __init__(self, capacity, ncol):
-        self.values = np.empty((ncol, max(capacity, 1)))  # column after column: each column contiguous
+    def __init__(self, capacity, ncol, use=None):
+        self.use = None if use is None or list(use) == list(range(ncol)) else list(use)  # columns read
+        nuse = ncol if self.use is None else len(self.use)
+        self.values = np.empty((nuse, max(capacity, 1)))  # column after column: each column contiguous
         self.lines = np.empty(max(capacity, 1), dtype=np.int32)
         self.n = 0
         self.ncol = ncol
         self.corrupt = []
 
+    def _project(self, line):
+        """The read columns of one line (the others may hold anything, even quoted commas)."""
+        try:
+            fields = _fields(line)
+        except csv.Error:
+            return "unbalanced quotes", line
+        if len(fields) != self.ncol:
+            return f"wrong field count: expected {self.ncol}, got {len(fields)}", line
+        return None, ",".join(fields[j].strip().replace(",", ";") for j in self.use)
+
     def add(self, lines, first_lineno):
         """Screen and parse the data lines ``lines`` (the first is line ``first_lineno``)."""
         ncol = self.ncol
+        width = ncol if self.use is None else len(self.use)
         text = "\n".join(lines)
         linenos = np.arange(first_lineno, first_lineno + len(lines))
-        if _CLEAN_BLOCK.fullmatch(text) and all(ln.count(",") == ncol - 1 for ln in lines) and all(lines):
-            good, rows = linenos, text  # the common case: every line a row of numbers
+        if self.use is None:
+            # the common case: find the few suspect lines at C speed, screen only those
+            suspects = [i for i, ln in enumerate(lines) if ln.count(",") != ncol - 1 or not ln]
+            if text.count("\n") != len(lines) - 1:  # a stray LF inside a line of a CR file
+                suspects += [i for i, ln in enumerate(lines) if "\n" in ln]
+            if not _CLEAN_BLOCK.fullmatch(text):
+                suspects += _dirty_lines(text)
         else:
-            keep, kept_lines = [], []
-            for lineno, line in zip(linenos.tolist(), lines):
-                reason, line = _screen(line)
-                if reason is None and line.count(",") != ncol - 1:
+            suspects = range(len(lines))  # columns to pick from every line
+        if not suspects:
+            good, rows = linenos, text
+        else:
+            drop = np.zeros(len(lines), dtype=bool)
+            lines = list(lines)
+            for i in sorted(set(suspects)):
+                line, reason = lines[i], None
+                if self.use is not None and line.strip():
+                    reason, line = self._project(line)
+                if reason is None:
+                    reason, line = _screen(line)
+                if reason is None and line.count(",") != width - 1:
                     reason = f"wrong field count: expected {ncol}, got {line.count(',') + 1}"
                 if reason is None:
-                    keep.append(lineno)
-                    kept_lines.append(line)
+                    lines[i] = line
                 else:
-                    self.corrupt.append(CorruptLine(lineno, reason))
-            if not keep:
+                    drop[i] = True
+                    self.corrupt.append(CorruptLine(int(linenos[i]), reason))
+            if drop.all():
                 return
-            good, rows = np.asarray(keep, dtype=np.int64), "\n".join(kept_lines)
+            good = linenos[~drop]
+            rows = "\n".join(itertools.compress(lines, (~drop).tolist()))
+            ncol = width
         values, unparsable, infinite = _to_numbers(rows, len(good), ncol)
+        if self.use is not None and ncol == self.ncol:
+            values = values[:, self.use]
         if unparsable.any() or infinite.any():
             self.corrupt += [CorruptLine(int(n), "unparsable number") for n in good[unparsable]]
             self.corrupt += [CorruptLine(int(n), "not finite (a number beyond the floating-point range)")
@@ -289,7 +348,7 @@ class _Rows:
         self.n += k
 
 
-def parse_csv(path, *, required=()):
+def parse_csv(path, *, required=(), skip_text_columns=False):
     """Parse a comma-separated log with optional ``# key: value`` metadata.
 
     The file is decoded and parsed in chunks of about 1 MiB, so that a log of millions of rows
@@ -305,6 +364,10 @@ def parse_csv(path, *, required=()):
         The file.
     required : sequence of str
         Columns that must be in the header.
+    skip_text_columns : bool
+        A column that is not required and holds text in the first data lines (a status word, a
+        comment, a quoted field with a comma) is not read (listed in ``skipped_columns``), rather
+        than making every row corrupt.  Default: every column must be numeric.
 
     Returns
     -------
@@ -319,7 +382,7 @@ def parse_csv(path, *, required=()):
     path = Path(path)
     try:
         with open(path, "rb") as fh:
-            return _parse(path, fh, required)
+            return _parse(path, fh, required, skip_text_columns)
     except FileNotFoundError:
         raise LogFormatError(path, "no such file") from None
     except IsADirectoryError:
@@ -328,12 +391,13 @@ def parse_csv(path, *, required=()):
         raise LogFormatError(path, f"cannot be read ({exc.strerror})") from None
 
 
-def _parse(path, fh, required):
+def _parse(path, fh, required, skip_text_columns):
     scan = _scan(path, fh)
     fh.seek(0)
     sep = scan.sep.decode()
     metadata, meta_line = {}, {}
     columns = None
+    skipped = ()
     lineno = 0
     rows = None
     for block in _blocks(fh, scan.end, scan.sep):
@@ -350,7 +414,7 @@ def _parse(path, fh, required):
                     m = _META.match(stripped)
                     if m:
                         key, value = m.group(1), m.group(2)
-                        if key in metadata and metadata[key] != value:
+                        if key in metadata and not _same_value(metadata[key], value):
                             raise LogFormatError(
                                 path, f"metadata '{key}' is given twice with different values "
                                       f"({metadata[key]!r} on line {meta_line[key]}, {value!r})", line=lineno)
@@ -358,7 +422,11 @@ def _parse(path, fh, required):
                     continue
                 columns = _header(path, line, lineno, required)
                 header_line = lineno
-                rows = _Rows(scan.breaks + 1 - (lineno - 1), len(columns))  # the lines after the header, at most
+                use = _numeric_columns(columns, required, lines[j + 1 :]) if skip_text_columns else None
+                rows = _Rows(scan.breaks + 1 - (lineno - 1), len(columns), use)  # the lines after the header, at most
+                if use is not None:
+                    skipped = tuple(c for k, c in enumerate(columns) if k not in use)
+                    columns = tuple(columns[k] for k in use)
                 lines = lines[j + 1 :]
                 break
             if columns is None:
@@ -389,15 +457,43 @@ def _parse(path, fh, required):
         line_numbers=numbers,
         corrupt=tuple(sorted(rows.corrupt, key=lambda c: c.line)),
         n_data_lines=lineno - header_line,
+        skipped_columns=skipped,
     )
+
+
+def _numeric_columns(columns, required, first_lines, sniff=200):
+    """Indices of the columns to read: the required ones, and the others whose fields in the
+    first ``sniff`` data lines are all numbers (empty fields aside)."""
+    text = set()
+    for line in first_lines[:sniff]:
+        try:
+            fields = _fields(line)
+        except csv.Error:
+            continue
+        if len(fields) != len(columns):
+            continue  # a corrupt line says nothing about the columns
+        text.update(j for j, f in enumerate(fields) if f.strip() and not _NUMBER.match(f.strip()))
+    return [j for j, c in enumerate(columns) if c in required or j not in text]
+
+
+def _same_value(a, b):
+    """Two metadata values that say the same (``0.005`` and ``0.0050`` are one number)."""
+    if a == b:
+        return True
+    try:
+        return float(a) == float(b)
+    except ValueError:
+        return False
 
 
 def _header(path, line, lineno, required):
     """The column names of the header line, checked."""
     columns = tuple(c.strip() for c in _fields(line))
-    bad = [c for c in columns if not _NAME.match(c)]
-    if bad:
-        raise LogFormatError(path, f"expected a header row of column names, got {line[:60]!r}", line=lineno)
+    for j, c in enumerate(columns, start=1):
+        if not c or _NUMBER.match(c) or not c.isprintable():
+            what = "an empty name" if not c else f"{c[:40]!r}"
+            raise LogFormatError(path, f"expected a header row of column names; column {j} is {what} "
+                                       f"(a data row before the header?)", line=lineno, column=j)
     dup = sorted({c for c in columns if columns.count(c) > 1})
     if dup:
         raise LogFormatError(path, f"duplicate column name(s) {', '.join(dup)}", line=lineno)

@@ -32,6 +32,8 @@ must be mapped.  Columns that are not mapped are kept as extra signals.
 
 from __future__ import annotations
 
+import math
+
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,9 +102,11 @@ class Schema:
         return tuple(dict.fromkeys(cols))
 
 
-def _number(path, where, value):
+def _number(path, where, value, *, finite=True):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise SchemaError(path, f"{where} must be a number, got {value!r}")
+    if finite and not math.isfinite(value):
+        raise SchemaError(path, f"{where} must be a finite number, got {value!r}")
     return float(value)
 
 
@@ -172,6 +176,8 @@ def load_schema(path):
             raise SchemaError(path, f"[time] Ts must be a sampling interval from {TS_RANGE[0]:g} to {TS_RANGE[1]:g} s, "
                                     f"got {Ts}")
     time_scale = _number(path, "[time] scale", time.get("scale", 1.0))
+    if not time_scale > 0:
+        raise SchemaError(path, f"[time] scale must be positive (seconds per unit of the time column), got {time_scale:g}")
 
     metadata = {str(k): v for k, v in _table(path, "metadata", doc.get("metadata", {})).items()}
     if metadata.get("experiment") not in EXPERIMENTS:
@@ -199,9 +205,12 @@ def load_schema(path):
         sign = _number(path, f"[{where}] sign", spec.get("sign", 1))
         if sign not in (1.0, -1.0):
             raise SchemaError(path, f"[{where}] sign must be 1 or -1, got {sign:g}")
+        scale = _number(path, f"[{where}] scale", spec.get("scale", 1.0))
+        if scale == 0:
+            raise SchemaError(path, f"[{where}] scale must not be 0 (it would erase the signal)")
         signals[sig] = SignalMap(
             column=_text(path, f"[{where}] column", spec["column"]),
-            scale=_number(path, f"[{where}] scale", spec.get("scale", 1.0)),
+            scale=scale,
             offset=_number(path, f"[{where}] offset", spec.get("offset", 0.0)),
             sign=sign,
             unit=str(spec.get("unit", "")),
@@ -215,8 +224,8 @@ def load_schema(path):
         if not isinstance(w, dict):
             raise SchemaError(path, f"windows #{i + 1} must be a [[windows]] table with start and end (s), got {w!r}")
         _check_keys(path, f"windows #{i + 1}", w, ("start", "end"))
-        start = _number(path, f"windows #{i + 1} start", w.get("start", float("-inf")))
-        end = _number(path, f"windows #{i + 1} end", w.get("end", float("inf")))
+        start = _number(path, f"windows #{i + 1} start", w.get("start", float("-inf")), finite=False)
+        end = _number(path, f"windows #{i + 1} end", w.get("end", float("inf")), finite=False)
         if not end > start:
             raise SchemaError(path, f"windows #{i + 1}: end ({end}) must be after start ({start})")
         windows.append((start, end))
