@@ -25,6 +25,13 @@ _WRITTEN = []
 _INTERRUPT_REPORTED = False  # the command's Ctrl-C line is out (the console scripts add none)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a usage error on one line (exit 2), as every other bad input."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _add_ingest_args(p):
     p.add_argument("logs", nargs="+", help="log files (canonical CSV, or foreign with --schema)")
     p.add_argument("--schema", metavar="FILE", help="TOML schema mapping a foreign log onto the canonical signals")
@@ -395,7 +402,7 @@ def _identify_parser(p):
 
 
 def build_parser():
-    parser = argparse.ArgumentParser(prog="sysid", description="System identification workbench for balancing robots")
+    parser = _Parser(prog="sysid", description="System identification workbench for balancing robots")
     parser.add_argument("--version", action="version", version=f"sysid {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     _identify_parser(sub.add_parser("identify", help="ingest logs, identify, design (the main job)"))
@@ -463,7 +470,7 @@ def main(argv=None):
 
 def identify_main(argv=None):
     """Entry point of ``identify`` (= ``sysid identify``)."""
-    parser = argparse.ArgumentParser(prog="identify", description="Ingest logs, identify models, design the controller")
+    parser = _Parser(prog="identify", description="Ingest logs, identify models, design the controller")
     _identify_parser(parser)
     return _run(parser, argv)
 

@@ -218,17 +218,21 @@ def identify(dataset, *, options=None):
     fitted, skipped = [], []
     kinds = dataset.experiments()
 
+    def _absent(kind):
+        short = [lg.path for lg in dataset.logs if lg.experiment == kind]
+        return (f"{kind} log too short ({', '.join(short)}: no segment long enough to use)" if short
+                else f"no {kind} logs")
+
     def files(kind):
         return tuple(lg.path for lg in dataset.logs if lg.experiment == kind and any(s.used for s in lg.segments))
 
     def run(key, label, kind, fit, data):
         try:
-            if o.detrend != "none":
-                _check_not_constant(data)  # detrended, it would be reported as a constant 0
+            _check_signals(data)  # on the logged values: detrended, a constant would read as 0
             result = fit(data if o.detrend == "none" else data.detrend(o.detrend))
+            f1, fs, verdict = _validate(result, deviations(data, o.detrend))
         except InputError as exc:
             raise type(exc)(f"{label} model from {', '.join(files(kind))}: {exc}") from None
-        f1, fs, verdict = _validate(result, deviations(data, o.detrend))
         fitted.append(FittedModel(key, label, result, f1, fs, verdict, files(kind), _warm_refit(fit, result, o.pem)))
 
     if "balance" in kinds:
@@ -247,7 +251,8 @@ def identify(dataset, *, options=None):
             dataset.select(inputs="u", outputs="theta_dot", experiment="balance"))
         levels = signal_levels(dataset, detrend=o.detrend)
     else:
-        skipped += [("tilt", "no balance logs"), ("wheel", "no balance logs"), ("motor", "no balance logs")]
+        why = _absent("balance")
+        skipped += [("tilt", why), ("wheel", why), ("motor", why)]
         levels = None
     if "yaw" in kinds:
         def pm(d):
@@ -258,19 +263,30 @@ def identify(dataset, *, options=None):
         run("psi", "psi_theta1,2", "yaw", pm,
             dataset.select(inputs=["theta1_dot", "theta2_dot"], outputs="psi_dot", experiment="yaw"))
     else:
-        skipped += [("yaw", "no yaw logs")]
+        skipped += [("yaw", _absent("yaw"))]
     return Identification(dataset.Ts, tuple(fitted), tuple(skipped), o, levels)
 
 
-def _check_not_constant(data):
-    """Refuse a signal that is constant in every segment, naming its logged value(s).
+PLAUSIBLE_MAGNITUDE = (1e-100, 1e100)
+"""Largest absolute value a logged signal may have, in its own units: outside it the squares the
+estimators form over- or underflow (a log multiplied by 1e200 or 1e-300 is a unit or scale error,
+not data)."""
 
-    Detrending turns such a signal into zeros, and the estimators' own check (which sees only
+
+def _check_signals(data):
+    """Refuse a signal that is constant in every segment (naming its logged value(s)), or whose
+    magnitude is outside :data:`PLAUSIBLE_MAGNITUDE`.
+
+    Detrending turns a constant signal into zeros, and the estimators' own check (which sees only
     what they fit) would report it as constant 0 instead of the level the log holds.
     """
     for arrays, names in ((data.outputs, data.output_names), (data.inputs, data.input_names)):
         for j, name in enumerate(names):
             columns = [a[:, j] for a in arrays if len(a)]
+            peak = max((float(np.max(np.abs(c))) for c in columns), default=0.0)
+            if peak > PLAUSIBLE_MAGNITUDE[1] or 0 < peak < PLAUSIBLE_MAGNITUDE[0]:
+                raise DataError(f"signal {name!r} reaches {peak:.3g}: not a plausible magnitude (check the "
+                                "log's units or the schema's scale)")
             if columns and all(np.ptp(c) == 0 for c in columns):
                 levels = sorted({float(c[0]) for c in columns})
                 value = (f"{levels[0]:g}" if len(levels) == 1 else

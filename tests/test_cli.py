@@ -231,3 +231,38 @@ def test_a_models_argument_that_is_not_a_models_json_is_bad_input(tmp_path, faul
         err = capsys.readouterr().err
         assert err.startswith(f"error: {says}") and err.count("\n") == 1 and "please report" not in err, err
         assert not out.exists()
+
+
+@pytest.mark.parametrize("argv", [["inspect", "x.csv", "--Ts", "inf"], ["design"], ["inspect", "x.csv", "--bogus"]])
+def test_a_usage_error_is_one_line(argv, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and err.startswith("sysid") and "--help" in err
+
+
+@pytest.mark.parametrize("factor", [1e200, 1e-300])
+def test_a_log_of_implausible_magnitude_is_bad_input(tmp_path, capsys, factor):
+    """Every value times 1e200 (or 1e-300): LinAlgError or IndexError 'please report' after 50
+    lines of RuntimeWarnings; now exit 2 naming the model, the file and the signal."""
+    lines = []
+    for k in range(1200):
+        f = row(k, k).split(",")
+        lines.append(",".join(f[:2] + [repr(float(v) * factor) for v in f[2:]]))
+    log = make_log(tmp_path / "m.csv", lines)
+    assert identify_main([str(log), "--out", str(tmp_path / "o"), "--min-segment", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"tilt model from {log}" in err and "not a plausible magnitude" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_too_short_logs_of_one_experiment_are_named_beside_good_ones(tmp_path, capsys):
+    """A too-short balance log next to a good yaw log was skipped as 'no balance logs'."""
+    from pathlib import Path
+
+    yaw = Path(__file__).parents[1] / "data" / "nxtway_gs_yaw_seed3.csv"
+    short = make_log(tmp_path / "s.csv", [row(k, k) for k in range(50)])
+    out = tmp_path / "o"
+    assert identify_main([str(yaw), str(short), "--out", str(out), "--no-uncertainty"]) == 0
+    doc = json.loads((out / "models.json").read_text())
+    assert {s["model"]: s["reason"] for s in doc["skipped"]}["tilt"].startswith(f"balance log too short ({short}")
