@@ -102,7 +102,7 @@ def main(argv=None):
             r, t = timed(fit)
             mem = peak_mb(fit) if n <= 100_000 else float("nan")
             z = np.sqrt(np.mean(((r.parameters - theta_true) / r.std) ** 2))
-            G = r.model.freqresp(W)["response"]
+            G = r.model.freqresp(W).response
             print(f"{kind:<6} {'sysid':<12} {n:>9} {t:>8.3f} {1e6 * t / n:>9.2f} {mem:>8.1f} {r.iterations:>5} "
                   f"{g_err(G, Gt):>9.2e} {z:>7.2f}", flush=True)
             if have_sippy and n <= args.sippy_max_n:

@@ -54,7 +54,7 @@ def one_draw(model, seed, options):
                             kind=options.kind, confidence=options.confidence, n_samples=options.n_samples,
                             seed=options.seed)
     t = draw.truth
-    G_true = sysid.PolynomialModel(A=t.A, B=t.B, F=t.F, Ts=TS).freqresp(OMEGA)["response"]
+    G_true = sysid.PolynomialModel(A=t.A, B=t.B, F=t.F, Ts=TS).freqresp(OMEGA).response
     G0 = nominal_response(result, OMEGA)
     rel = np.abs(G_true - G0) / np.abs(G0)
     W = weight.magnitude(OMEGA)

@@ -58,7 +58,7 @@ def frequency_grid(Ts, *, n=200, w_min=None):
 def _poly_response(spec, theta, omega, Ts):
     """``B / (A F)`` on the unit circle of the polynomial model with parameters ``theta``."""
     A, B, _, _, F = spec.unpack(theta)
-    return PolynomialModel(A=A, B=B, F=F, Ts=Ts).freqresp(omega)["response"]
+    return PolynomialModel(A=A, B=B, F=F, Ts=Ts).freqresp(omega).response
 
 
 def _process_response(K, T, delay, Ts, omega):
@@ -70,8 +70,8 @@ def nominal_response(result, omega, *, input=0):
     """``G0(e^{j w Ts})`` of a PEMResult or ProcessResult (input ``input`` of a process model)."""
     m = result.model
     if hasattr(result, "spec"):
-        return m.freqresp(omega)["response"]
-    return m.freqresp(omega, input=input, domain="discrete")
+        return m.freqresp(omega).response
+    return m.freqresp(omega, input=input, domain="discrete").response
 
 
 def _gaussian_draws(rng, mean, cov, n):

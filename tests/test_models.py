@@ -48,7 +48,7 @@ def test_simulation_of_an_unstable_model_is_refused():
 def test_control_conversions_agree_with_freqresp():
     w = np.array([0.3, 3.0, 30.0, 300.0])
     G = STABLE.to_control()
-    np.testing.assert_allclose(G(np.exp(1j * w * 0.005)), STABLE.freqresp(w)["response"], rtol=1e-10)
+    np.testing.assert_allclose(G(np.exp(1j * w * 0.005)), STABLE.freqresp(w).response, rtol=1e-10)
     assert G.dt == 0.005
     np.testing.assert_allclose(np.sort_complex(control.poles(G)), np.sort_complex(STABLE.poles()), atol=1e-10)
 
@@ -76,7 +76,7 @@ def test_bj_innovations_form_covers_F_and_D():
     w = np.array([1.0, 50.0])
     z = np.exp(1j * w * 0.005)
     G_ss = np.array([(Co @ np.linalg.solve(zz * np.eye(len(Ao)) - Ao, Bo))[0, 0] for zz in z])
-    np.testing.assert_allclose(G_ss, m.freqresp(w)["response"], rtol=1e-8)
+    np.testing.assert_allclose(G_ss, m.freqresp(w).response, rtol=1e-8)
 
 
 def test_polynomial_json_round_trip():
@@ -96,13 +96,34 @@ def test_process_model_json_and_frequency_response():
     assert back.K == m.K and back.T == m.T and back.delay == m.delay
     w = np.array([0.1, 1.0, 3.0])
     # well below Nyquist the ZOH model matches the continuous one up to the hold's half-sample lag
-    np.testing.assert_allclose(m.freqresp(w, domain="discrete"), m.freqresp(w), rtol=1e-2)
+    np.testing.assert_allclose(m.freqresp(w, domain="discrete").response, m.freqresp(w).response, rtol=1e-2)
     assert m.K_std[0] == pytest.approx(0.1)
 
 
 def test_freqresp_bounds_need_a_covariance():
     with pytest.raises(sysid.InputError, match="covariance"):
         STABLE.freqresp([1.0], confidence=0.99)
+
+
+def test_freqresp_is_an_immutable_result_with_bounds_around_the_estimate():
+    import dataclasses
+
+    from sysid.models import FrequencyResponse
+
+    m = dataclasses.replace(STABLE, parameter_names=("a1", "b1", "f1"), cov=np.diag([1e-4, 1e-4, 1e-5]))
+    w = np.array([0.3, 30.0, 300.0])
+    fr = m.freqresp(w, confidence=0.9)
+    assert isinstance(fr, FrequencyResponse) and fr.confidence == 0.9 and fr.magnitude_bounds.shape == (2, 3)
+    np.testing.assert_array_equal(fr.magnitude, np.abs(fr.response))
+    np.testing.assert_array_equal(fr.phase, np.unwrap(np.angle(fr.response)))
+    lo, hi = fr.magnitude_bounds
+    assert np.all(lo < fr.magnitude) and np.all(fr.magnitude < hi)
+    np.testing.assert_allclose(hi - fr.magnitude, 1.6448536 * fr.magnitude_std, rtol=1e-6)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fr.response = None
+    plain = STABLE.freqresp(w)
+    assert plain.confidence is None and plain.magnitude_bounds is None
+    np.testing.assert_array_equal(plain.response, fr.response)
 
 
 def test_compare_and_resid_on_the_true_model():

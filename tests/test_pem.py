@@ -34,9 +34,9 @@ def truth_inside_bounds(result, A, B, F, confidence=0.99):
     true = sysid.PolynomialModel(A=A, B=B, F=F, Ts=0.005)
     w = np.geomspace(0.5, np.pi / 0.005 * 0.9, 80)
     fr = result.model.freqresp(w, confidence=confidence)
-    g = true.freqresp(w)["magnitude"]
-    lo, hi = fr["magnitude_bounds"]
-    return float(np.mean((g >= lo) & (g <= hi))), float(np.max(np.abs(fr["magnitude"] - g) / g))
+    g = true.freqresp(w).magnitude
+    lo, hi = fr.magnitude_bounds
+    return float(np.mean((g >= lo) & (g <= hi))), float(np.max(np.abs(fr.magnitude - g) / g))
 
 
 def test_armax_closed_loop_unstable_plant_is_consistent():

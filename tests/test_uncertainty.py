@@ -20,7 +20,7 @@ def bj_fit(seed, n):
 
 def true_relative_error(result, omega):
     G0 = nominal_response(result, omega)
-    Gt = sysid.PolynomialModel(B=BJ_B, F=BJ_F, Ts=0.005).freqresp(omega)["response"]
+    Gt = sysid.PolynomialModel(B=BJ_B, F=BJ_F, Ts=0.005).freqresp(omega).response
     return np.abs(Gt - G0) / np.abs(G0)
 
 

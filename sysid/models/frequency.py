@@ -14,9 +14,49 @@ All evaluate by Horner's rule (``numpy.polyval``).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import cached_property
+
 import numpy as np
 
-__all__ = ["unit_delay", "poly_values", "poly_response", "tf_response"]
+__all__ = ["FrequencyResponse", "unit_delay", "poly_values", "poly_response", "tf_response"]
+
+
+@dataclass(frozen=True, eq=False)
+class FrequencyResponse:
+    """A model's frequency response on a grid, optionally with confidence bounds (immutable).
+
+    Attributes
+    ----------
+    omega : ndarray
+        Frequencies, rad/s.
+    response : ndarray, complex
+        The response at ``omega``.
+    magnitude, phase : ndarray
+        ``|response|`` and its unwrapped phase (rad), computed when first asked for.
+    confidence : float or None
+        Level of the bounds, e.g. 0.99 (None: no bounds).
+    magnitude_std, phase_std : ndarray or None
+        Standard errors of magnitude and phase (rad) from the parameter covariance (delta method).
+    magnitude_bounds, phase_bounds : ndarray (2, n) or None
+        Lower and upper bounds at ``confidence``.
+    """
+
+    omega: np.ndarray
+    response: np.ndarray
+    confidence: float | None = None
+    magnitude_std: np.ndarray | None = None
+    phase_std: np.ndarray | None = None
+    magnitude_bounds: np.ndarray | None = None
+    phase_bounds: np.ndarray | None = None
+
+    @cached_property
+    def magnitude(self):
+        return np.abs(self.response)
+
+    @cached_property
+    def phase(self):
+        return np.unwrap(np.angle(self.response))
 
 
 def unit_delay(omega, Ts):

@@ -22,7 +22,7 @@ import numpy as np
 from scipy import signal, stats
 
 from ..errors import DataError, InputError
-from .frequency import poly_values, unit_delay
+from .frequency import FrequencyResponse, poly_values, unit_delay
 
 __all__ = ["PolynomialModel", "check_siso"]
 
@@ -208,16 +208,15 @@ class PolynomialModel:
 
         Returns
         -------
-        dict
-            ``"response"`` (complex), ``"magnitude"``, ``"phase"`` (rad), and with
-            ``confidence``: ``"magnitude_std"``, ``"phase_std"``, ``"magnitude_bounds"``
-            (2, n) and ``"phase_bounds"`` (2, n), from the linearised parameter
-            covariance (first-order delta method).
+        FrequencyResponse
+            ``response`` (complex), ``magnitude``, ``phase`` (rad), and with ``confidence``:
+            ``magnitude_std``, ``phase_std``, ``magnitude_bounds`` (2, n) and ``phase_bounds``
+            (2, n), from the linearised parameter covariance (first-order delta method).
         """
         omega = np.atleast_1d(np.asarray(omega, float))
         Aw, Bw, Fw = (poly_values(p, omega, self.Ts) for p in (self.A, self.B, self.F))
         G = Bw / (Aw * Fw)
-        out = {"omega": omega, "response": G, "magnitude": np.abs(G), "phase": np.unwrap(np.angle(G))}
+        out = FrequencyResponse(omega, G)
         if confidence is None:
             return out
         if self.cov is None:
@@ -234,16 +233,15 @@ class PolynomialModel:
                 dG[j] = z1 ** (self.nk + i - 1) / (Aw * Fw)
             elif poly == "f":
                 dG[j] = -G * z1**i / Fw
-        mag = np.abs(G)
+        mag, phase = out.magnitude, out.phase
         gm = np.real(np.conj(G) * dG) / np.where(mag > 0, mag, 1.0)
         gp = np.imag(dG / np.where(G != 0, G, 1.0))
         ms = np.sqrt(np.einsum("in,ij,jn->n", gm, self.cov, gm).clip(0))
         ps = np.sqrt(np.einsum("in,ij,jn->n", gp, self.cov, gp).clip(0))
         zq = stats.norm.ppf(0.5 + confidence / 2)
-        out.update(magnitude_std=ms, phase_std=ps, confidence=confidence,
-                   magnitude_bounds=np.vstack((np.clip(mag - zq * ms, 0, None), mag + zq * ms)),
-                   phase_bounds=np.vstack((out["phase"] - zq * ps, out["phase"] + zq * ps)))
-        return out
+        return FrequencyResponse(omega, G, confidence=confidence, magnitude_std=ms, phase_std=ps,
+                                 magnitude_bounds=np.vstack((np.clip(mag - zq * ms, 0, None), mag + zq * ms)),
+                                 phase_bounds=np.vstack((phase - zq * ps, phase + zq * ps)))
 
     # --- conversions ----------------------------------------------------------------
     def to_control(self):

@@ -8,7 +8,7 @@ import numpy as np
 from scipy import signal
 
 from ..errors import InputError, check_choice
-from .frequency import poly_response
+from .frequency import FrequencyResponse, poly_response
 
 __all__ = ["first_order_zoh", "first_order_zoh_derivative", "ProcessModel"]
 
@@ -163,7 +163,7 @@ class ProcessModel:
         return self.simulate(u)
 
     def freqresp(self, omega, *, input=0, domain="continuous"):
-        """Frequency response of input ``input`` at ``omega`` (rad/s).
+        """Frequency response of input ``input`` at ``omega`` (rad/s), a :class:`FrequencyResponse`.
 
         ``domain="continuous"`` evaluates ``K e^{-j w delay}/(j w T + 1)``;
         ``"discrete"`` the ZOH model on the unit circle.
@@ -171,8 +171,10 @@ class ProcessModel:
         check_choice("domain", domain, ("continuous", "discrete"))
         omega = np.atleast_1d(np.asarray(omega, float))
         if domain == "continuous":
-            return self.K[input] * np.exp(-1j * omega * self.delay[input]) / (1j * omega * self.T[input] + 1)
-        return poly_response(*self.discrete(input), omega, self.Ts)
+            G = self.K[input] * np.exp(-1j * omega * self.delay[input]) / (1j * omega * self.T[input] + 1)
+        else:
+            G = poly_response(*self.discrete(input), omega, self.Ts)
+        return FrequencyResponse(omega, G)
 
     def to_control(self, input=0, *, discrete=False):
         """``K/(T s + 1)`` as ``control.TransferFunction`` (the delay is not included: see ``delay``),
