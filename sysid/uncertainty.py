@@ -41,7 +41,7 @@ from .models.frequency import poly_response, poly_values, tf_response, unit_dela
 from .models.polynomial import PolynomialModel
 from .models.process import first_order_zoh
 
-__all__ = ["UncertaintyWeight", "ModelErrorModel", "frequency_grid", "sampled_responses", "envelope",
+__all__ = ["UncertaintyWeight", "ModelErrorModel", "weight_grid", "sampled_responses", "envelope",
            "model_error_model", "structural_envelope", "fit_weight", "uncertainty"]
 
 KINDS = ("multiplicative", "additive")
@@ -49,8 +49,9 @@ DOMAINS = ("continuous", "discrete")
 CRITERIA = ("bic", "aic")
 
 
-def frequency_grid(Ts, *, n=200, w_min=None):
-    """Log-spaced frequencies (rad/s) from ``w_min`` (default 0.01 Nyquist / 100) up to 0.999 Nyquist."""
+def weight_grid(Ts, *, n=200, w_min=None):
+    """The grid of the uncertainty weights: ``n`` log-spaced frequencies (rad/s) from ``w_min``
+    (default 1e-4 Nyquist) up to 0.999 Nyquist, on which the envelope is computed and covered."""
     nyq = np.pi / Ts
     return np.geomspace(w_min or nyq * 1e-4, 0.999 * nyq, n)
 
@@ -1018,7 +1019,7 @@ def uncertainty(result, *, refits=(), data=None, model_error=None, order=2, doma
     input : int
         Input of a multi-input process model.
     omega : ndarray, optional
-        Frequency grid (rad/s); default :func:`frequency_grid`.
+        Frequency grid (rad/s); default :func:`weight_grid`.
 
     Returns
     -------
@@ -1028,7 +1029,7 @@ def uncertainty(result, *, refits=(), data=None, model_error=None, order=2, doma
     """
     check_choice("kind", kind, KINDS)
     Ts = result.model.Ts
-    omega = frequency_grid(Ts) if omega is None else np.asarray(omega, float)
+    omega = weight_grid(Ts) if omega is None else np.asarray(omega, float)
     G0 = nominal_response(result, omega, input=input)
     S = sampled_responses(result, omega, n_samples=n_samples, seed=seed, input=input)
     R = [nominal_response(r, omega, input=input) for r in refits]
