@@ -176,6 +176,28 @@ def test_options_and_focus():
     assert msgs and msgs[0].startswith("iteration 1")
 
 
+def test_polyspec_layout_is_one_definition():
+    spec = PolySpec("bj", nb=2, nc=1, nd=2, nf=1, nk=3)
+    theta = np.arange(1.0, spec.n_params + 1)  # b1 b2 c1 d1 d2 f1
+    A, B, C, D, F = spec.unpack(theta)
+    np.testing.assert_array_equal(B, [0, 0, 0, 1, 2])
+    np.testing.assert_array_equal(np.r_[A, C, D, F], [1, 1, 3, 1, 4, 5, 1, 6])
+    np.testing.assert_array_equal(spec.pack(A, B, C, D, F), theta)
+    assert {k: spec.names()[s] for k, s in spec.slices().items()} == {
+        "a": (), "b": ("b1", "b2"), "c": ("c1",), "d": ("d1", "d2"), "f": ("f1",)}
+
+
+def test_simulation_focus_fits_G_by_output_error_then_the_noise_model():
+    A, B = np.r_[1, -1.2, 0.5], np.r_[0, 1.0, -0.4]
+    d, _ = closed_loop_poly(A=A, B=B, C=[1.0, 0.5], controller=None, N=4000, noise_std=0.1, seed=6)
+    sim = sysid.armax(d, na=2, nb=2, nc=1, focus="simulation")
+    oe = sysid.oe(d, nb=2, nf=2)
+    # G is the output-error fit's (up to the search's tolerance: the two start elsewhere)
+    np.testing.assert_allclose(sim.A[1:], oe.F[1:], rtol=1e-3)
+    np.testing.assert_allclose(sim.B, oe.B, rtol=1e-3)
+    assert sim.C[1] == pytest.approx(0.5, abs=0.05)
+
+
 @pytest.mark.parametrize(
     "make, kwargs, match",
     [

@@ -140,10 +140,10 @@ class PEMResult:
         ``B' = B / b_factor`` in its place, so that a refit on other data can start here (a warm
         start, as MATLAB's ``pem(data, sys)``).
         """
-        A, B, C, D, F = (np.asarray(getattr(self.model, k), float) for k in "ABCDF")
+        A, B, C, D, F = self.spec.unpack(self.model.parameters)
         nk = self.spec.nk
         factor = np.asarray(self.b_factor, float)
-        Bw = B[nk: nk + self.spec.nb]
+        Bw = B[nk:]
         if len(factor) > 1:
             Bw = np.polydiv(Bw[::-1], factor[::-1])[0][::-1]
         search = replace(self.spec, nb=len(Bw), b_factor=(1.0,))
@@ -205,34 +205,21 @@ def _segments(data, usable):
 
 def _search_simulation_focus(spec, segments, theta0, options):
     """Fit G by output error, then the noise model with G fixed."""
+    A0, B0, C0, D0, F0 = spec.unpack(theta0)
+    arma = spec.structure in ("arx", "armax")  # G = B/A, else G = B/F
+    den0 = A0 if arma else F0
+    if arma and len(A0) > 1 and np.any(np.abs(np.roots(A0)) >= 1):
+        raise InputError("focus='simulation' needs a stable plant: the initial A is unstable "
+                         "(a balancing robot's tilt model); use focus='prediction'")
+    oe_spec = PolySpec("oe", nb=spec.nb, nf=len(den0) - 1, nk=spec.nk)
+    r = engine.poly_search(oe_spec, oe_spec.pack([1.0], B0, [1.0], [1.0], den0), segments,
+                           max_iter=options.max_iter, tol=options.tol, initial=options.initial,
+                           offsets=offset_flags(options, spec))
+    _, B, _, _, F = oe_spec.unpack(r.theta)
+    theta = spec.pack(F, B, C0, D0, F0) if arma else spec.pack(A0, B, C0, D0, F)
     sl = spec.slices()
-    if spec.structure in ("arx", "armax"):
-        oe_spec = PolySpec("oe", nb=spec.nb, nf=spec.na, nk=spec.nk)
-        A0, B0, *_ = spec.unpack(theta0)
-        if np.any(np.abs(np.roots(A0)) >= 1) if len(A0) > 1 else False:
-            raise InputError("focus='simulation' needs a stable plant: the initial A is unstable "
-                             "(a balancing robot's tilt model); use focus='prediction'")
-        r = engine.poly_search(oe_spec, oe_spec.pack([1.0], B0, [1.0], [1.0], A0), segments,
-                                       max_iter=options.max_iter, tol=options.tol, initial=options.initial,
-                               offsets=offset_flags(options, spec))
-        _, B, _, _, F = oe_spec.unpack(r.theta)
-        theta = theta0.copy()
-        theta[sl["a"]] = F[1:]
-        theta[sl["b"]] = B[spec.nk:]
-        G_free = np.zeros(spec.n_params, bool)
-        G_free[sl["a"]] = G_free[sl["b"]] = True
-    else:
-        oe_spec = PolySpec("oe", nb=spec.nb, nf=spec.nf, nk=spec.nk)
-        _, B0, _, _, F0 = spec.unpack(theta0)
-        r = engine.poly_search(oe_spec, oe_spec.pack([1.0], B0, [1.0], [1.0], F0), segments,
-                                       max_iter=options.max_iter, tol=options.tol, initial=options.initial,
-                               offsets=offset_flags(options, spec))
-        _, B, _, _, F = oe_spec.unpack(r.theta)
-        theta = theta0.copy()
-        theta[sl["b"]] = B[spec.nk:]
-        theta[sl["f"]] = F[1:]
-        G_free = np.zeros(spec.n_params, bool)
-        G_free[sl["b"]] = G_free[sl["f"]] = True
+    G_free = np.zeros(spec.n_params, bool)
+    G_free[sl["a" if arma else "f"]] = G_free[sl["b"]] = True
     noise_free = ~G_free
     if noise_free.any():
         r2 = engine.poly_search(spec, theta, segments, max_iter=options.max_iter, tol=options.tol,

@@ -79,38 +79,35 @@ class PolySpec:
         """Largest lag in the predictor's regressors."""
         return max(self.na, self.nb + self.nk - 1, self.nc, self.nd, self.nf, 1)
 
-    def names(self):
-        out = [f"a{i}" for i in range(1, self.na + 1)]
-        out += [f"b{i}" for i in range(1, self.nb + 1)]
-        out += [f"c{i}" for i in range(1, self.nc + 1)]
-        out += [f"d{i}" for i in range(1, self.nd + 1)]
-        out += [f"f{i}" for i in range(1, self.nf + 1)]
-        return tuple(out)
-
-    def unpack(self, theta):
-        """Parameter vector -> (A, B, C, D, F)."""
-        theta = np.asarray(theta, float)
-        i = 0
-        parts = []
-        for n in (self.na, self.nb, self.nc, self.nd, self.nf):
-            parts.append(theta[i : i + n])
-            i += n
-        a, b, c, d, f = parts
-        return (np.r_[1.0, a], np.r_[np.zeros(self.nk), b], np.r_[1.0, c], np.r_[1.0, d], np.r_[1.0, f])
-
-    def pack(self, A, B, C, D, F):
-        """(A, B, C, D, F) -> parameter vector."""
-        return np.concatenate((np.asarray(A, float)[1 : self.na + 1], np.asarray(B, float)[self.nk : self.nk + self.nb],
-                               np.asarray(C, float)[1 : self.nc + 1], np.asarray(D, float)[1 : self.nd + 1],
-                               np.asarray(F, float)[1 : self.nf + 1]))
-
+    # --- the parameter vector's layout: every method below follows slices() --------------------
     def slices(self):
-        """dict polynomial letter -> slice of the parameter vector."""
+        """dict polynomial letter -> slice of the parameter vector: ``[a, b, c, d, f]`` in that order.
+
+        The one definition of the layout; :meth:`names`, :meth:`unpack` and :meth:`pack` follow it.
+        """
         out, i = {}, 0
         for letter, n in zip("abcdf", (self.na, self.nb, self.nc, self.nd, self.nf)):
             out[letter] = slice(i, i + n)
             i += n
         return out
+
+    def names(self):
+        """Parameter names in the layout's order: ``("a1", ..., "b1", ..., "f<nf>")``."""
+        return tuple(f"{letter}{i}" for letter, s in self.slices().items() for i in range(1, s.stop - s.start + 1))
+
+    def unpack(self, theta):
+        """Parameter vector -> ``(A, B, C, D, F)`` (B with its ``nk`` leading zeros, the others monic)."""
+        theta = np.asarray(theta, float)
+        return tuple(np.r_[np.zeros(self.nk) if letter == "b" else 1.0, theta[s]]
+                     for letter, s in self.slices().items())
+
+    def pack(self, A, B, C, D, F):
+        """``(A, B, C, D, F)`` -> parameter vector (their free coefficients; the inverse of :meth:`unpack`)."""
+        free = []
+        for (letter, s), p in zip(self.slices().items(), (A, B, C, D, F)):
+            first = self.nk if letter == "b" else 1  # after B's delay, after the others' leading 1
+            free.append(np.asarray(p, float)[first : first + s.stop - s.start])
+        return np.concatenate(free)
 
 
 @dataclass(frozen=True)
