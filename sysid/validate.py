@@ -52,8 +52,6 @@ __all__ = ["compare", "CompareResult", "resid", "ResidResult", "select_order", "
 INITIAL = ("estimate", "zero")
 """Valid ``initial`` options of :func:`compare` and :func:`resid`."""
 
-_TRANSIENT_DECAY = 1e-4  # initial="zero": skip until the slowest predictor root has decayed to this
-
 
 def _check(model, data):
     if not isinstance(data, IOData):
@@ -192,6 +190,9 @@ def _one_step_errors(model, y, U, initial):
     return eps, 0, n_ic, _free_response_basis(spec, theta, n)
 
 
+_TRANSIENT_DECAY = 1e-4  # initial='zero' skips until the slowest predictor root has decayed to this share
+
+
 def _zero_state_transient(model):
     """Samples until the zero-initial-state transient of the one-step predictor has decayed.
 
@@ -209,8 +210,7 @@ def _zero_state_transient(model):
         rho = max(np.exp(-model.Ts / T) for T in model.T)
     else:
         order = max(len(p) for p in (model.A, model.B, model.C, model.D, model.F)) - 1
-        roots = np.concatenate([np.roots(p) for p in (model.C, model.F) if len(p) > 1] or [np.zeros(1)])
-        rho = float(np.max(np.abs(roots)))
+        rho = engine.slowest_root(model.C, model.F)
     if rho < 1e-3:
         return int(order)
     if rho >= 1.0 - 1e-9:
@@ -246,7 +246,7 @@ class CompareResult:
 
     @property
     def fit(self):
-        """Fit over all experiments together, %."""
+        """Mean of the experiments' fit %, each experiment counting once (not the fit of all pooled)."""
         return float(np.mean(self.fits)) if self.fits else float("nan")
 
 
@@ -333,8 +333,8 @@ class ResidResult:
         ``-max_lag .. max_lag``, samples; positive lag k: input at t - k vs residual at t.
     cross_correlation : ndarray (n_inputs, 2 max_lag + 1)
     bound : float
-        ``1 - alpha`` confidence bound of a white sequence, ``z / sqrt(N_eff)`` (99 %:
-        ``2.576 / sqrt(N_eff)``).
+        ``1 - alpha`` confidence bound of a white sequence's correlations, ``z / sqrt(N_eff)`` with
+        ``z`` the normal ``1 - alpha/2`` quantile (``alpha = 0.01``: ``2.576 / sqrt(N_eff)``).
     ljung_box_p : float
         p-value of the Ljung-Box statistic at ``max_lag`` (chi-square with ``max_lag`` degrees
         of freedom).
@@ -360,6 +360,8 @@ class ResidResult:
     null_autocorrelation : ndarray or None
         Mean of ``autocorrelation`` for white noise after the projections (about
         ``-n_ic / N`` at small lags); the test and the lags-out count use the difference.
+    alpha : float
+        Significance level of the test and the bounds.
     """
 
     lags: np.ndarray
@@ -379,6 +381,21 @@ class ResidResult:
     ljung_box_statistic: float = float("nan")
     n_experiments: int = 0
     null_autocorrelation: np.ndarray | None = None
+    alpha: float = 0.01
+
+
+_CHANCE_OUTSIDE = 0.02  # share of lags (and at least one) allowed outside: white residuals put ~alpha out by chance
+
+
+def _independent(past, bound):
+    """The independence verdict on the cross-correlations with past inputs, and how many lie out.
+
+    Even for residuals independent of the input about a share ``alpha`` (1 % by default) of the
+    lags falls outside the ``1 - alpha`` bound by chance; up to ``_CHANCE_OUTSIDE`` of them (at least
+    one) is taken as chance.
+    """
+    outside = int(np.sum(np.abs(past) > bound))
+    return outside <= max(1, int(_CHANCE_OUTSIDE * past.size)), outside
 
 
 def _xcorr(a, b, max_lag):
@@ -543,8 +560,7 @@ def resid(model, data, *, max_lag=25, alpha=0.01, initial="estimate", skip=None)
     outside_ac = int(np.sum(np.abs(ac[1:] - null_mean[1:]) > bound))
     white = p >= alpha
     past = xc[:, max_lag + 1 :]
-    outside_xc = int(np.sum(np.abs(past) > bound))
-    independent = outside_xc <= max(1, int(0.02 * past.size))
+    independent, outside_xc = _independent(past, bound)
     parts = []
     parts.append("white" if white else f"not white (Ljung-Box p={p:.1g}, {outside_ac}/{max_lag} lags out)")
     parts.append("independent of past input" if independent
@@ -552,7 +568,7 @@ def resid(model, data, *, max_lag=25, alpha=0.01, initial="estimate", skip=None)
     verdict = ("pass: " if white and independent else "fail: ") + ", ".join(parts)
     return ResidResult(np.arange(max_lag + 1), ac, np.arange(-max_lag, max_lag + 1), xc, float(bound), p,
                        bool(white), bool(independent), verdict, N, initial, skip, n_ic_total, float(n_eff), Q, m,
-                       null_mean)
+                       null_mean, float(alpha))
 
 
 def select_order(data, *, structure, grid, criterion="aic", nk=1, options=None):

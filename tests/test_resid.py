@@ -138,7 +138,9 @@ def test_resid_reports_states_and_degrees_of_freedom():
     assert abs(r.n_effective - (r.n_samples - r.n_initial_states - r.n_experiments)) < r.n_experiments
     # the estimated states bias the autocorrelation of white residuals by about -n_ic / N at small lags
     assert -3 * r.n_initial_states / r.n_samples < r.null_autocorrelation[1] < 0
-    assert r.bound == pytest.approx(stats.norm.ppf(1 - 0.01 / 2) / np.sqrt(r.n_effective))
+    assert r.alpha == 0.01 and r.bound == pytest.approx(stats.norm.ppf(1 - 0.01 / 2) / np.sqrt(r.n_effective))
+    r5 = sysid.resid(_true_model(truth), d, alpha=0.05)  # the bound follows alpha
+    assert r5.alpha == 0.05 and r5.bound == pytest.approx(stats.norm.ppf(0.975) / np.sqrt(r5.n_effective))
     z = sysid.resid(_true_model(truth), d, initial="zero", skip=40)
     assert z.skip == 40 and z.n_initial_states == 0 and z.n_samples == d.N - 40 * len(d.outputs)
     # the default skip of "zero" follows the slowest predictor pole (C's root near 0.9): hundreds of samples

@@ -33,8 +33,7 @@ from scipy import linalg, signal
 from scipy.optimize import brentq
 
 __all__ = ["Evaluation", "evaluate", "free_responses", "levenberg_marquardt", "poly_search", "covariance",
-           "stabilize", "reflect",
-           "scaled_r_factor"]
+           "stabilize", "reflect", "scaled_r_factor", "slowest_root"]
 
 
 def reflect(p, *, margin=0.0):
@@ -106,14 +105,28 @@ def _free_responses(A, B, C, D, F, L, counts):
     return np.column_stack(cols) if cols else np.zeros((L, 0))
 
 
+def slowest_root(*polys):
+    """Largest root modulus of polynomials in q^-1 (0 without roots): how slowly their filters forget."""
+    roots = np.concatenate([np.roots(p) for p in polys if len(p) > 1] or [np.zeros(1)])
+    return float(np.max(np.abs(roots))) if len(roots) else 0.0
+
+
+_IC_DECAY = 1e-10  # a free response fallen to this share of its start is taken as gone
+_IC_MARGIN = 64  # samples added to the decay time, and the least horizon: the free responses' finite parts
+#                  (numerators, state shifts: the model orders) must have ended by then
+
+
 def _ic_horizon(C, F, n):
-    roots = np.concatenate([np.roots(p) for p in (C, F) if len(p) > 1] or [np.zeros(1)])
-    rho = float(np.max(np.abs(roots))) if len(roots) else 0.0
+    """Transient rows of a segment's nuisance matrix: after them every row is the tail row (see
+    :func:`_head_basis`).  The free responses decay as the slowest root of C and F (the recursive
+    part of the predictor's filters): ``log(_IC_DECAY) / log(rho)`` samples, plus ``_IC_MARGIN``;
+    without roots (``rho < 1e-3``) only the margin, with a root on the unit circle all ``n`` rows."""
+    rho = slowest_root(C, F)
     if rho < 1e-3:
-        return 64
+        return _IC_MARGIN
     if rho >= 0.9999:
         return n
-    return int(min(n, max(64, np.ceil(np.log(1e-10) / np.log(rho)) + 64)))
+    return int(min(n, max(_IC_MARGIN, np.ceil(np.log(_IC_DECAY) / np.log(rho)) + _IC_MARGIN)))
 
 
 def _backward(num, den, x, *, step=False):
@@ -138,6 +151,11 @@ class Evaluation:
     @property
     def V(self):
         return float(self.eps @ self.eps)
+
+
+_NUISANCE_RTOL = 1e-10  # nuisance directions (unit-norm columns) weaker than this share of the strongest are
+#                         not estimated: solving for them would amplify rounding errors by more than 1e10
+_HEAD_RTOL = 1e-12  # the head's own SVD keeps a little more: the tail row may still lift a weak direction
 
 
 def _head_basis(A, B, C, D, F, L, counts, off_y, off_u):
@@ -165,7 +183,7 @@ def _head_basis(A, B, C, D, F, L, counts, off_y, off_u):
     colnorm = np.sqrt(np.sum(M**2, axis=0))
     colnorm[colnorm == 0] = 1.0
     U, sv, Vt = np.linalg.svd(M / colnorm, full_matrices=False)
-    keep = sv > sv[0] * 1e-12 if sv[0] > 0 else np.zeros(len(sv), bool)
+    keep = sv > sv[0] * _HEAD_RTOL if sv[0] > 0 else np.zeros(len(sv), bool)
     return U[:, keep], sv[keep], Vt[keep], colnorm, np.concatenate(tail) / colnorm
 
 
@@ -176,17 +194,17 @@ def _nuisance_basis(head, nt):
     more row, scaled by ``sqrt(nt)``, stands for the ``nt`` identical rows after them.  From the
     head's SVD ``H = U_H S_H V_H'`` the compressed matrix is ``diag(U_H, 1) K`` with the small
     ``K = [S_H V_H'; sqrt(nt) t']``, so only ``K`` is decomposed per segment.  The rank is
-    decided on unit-norm columns (singular values above 1e-10 of the largest).
+    decided on unit-norm columns (singular values above ``_NUISANCE_RTOL`` of the largest).
     """
     U_H, s_H, Vt_H, colnorm, t = head
     if nt and np.any(t):
         K = np.vstack((s_H[:, None] * Vt_H, np.sqrt(nt) * t[None, :]))
         U_K, sv, Vt = np.linalg.svd(K, full_matrices=False)
-        keep = sv > sv[0] * 1e-10
+        keep = sv > sv[0] * _NUISANCE_RTOL
         U_K, sv, Vt = U_K[:, keep], sv[keep], Vt[keep]
         U = np.vstack((U_H @ U_K[:-1], U_K[-1:]))
     else:
-        keep = s_H > s_H[0] * 1e-10
+        keep = s_H > s_H[0] * _NUISANCE_RTOL
         U, sv, Vt = U_H[:, keep], s_H[keep], Vt_H[keep]
         if nt:
             U = np.vstack((U, np.zeros((1, U.shape[1]))))
@@ -465,6 +483,10 @@ def _damping_for_radius(sv, c, radius):
     return float(np.exp(brentq(excess, lo, hi, xtol=1e-3)))
 
 
+_STEP_TRIALS = 60  # trial steps per iteration; each failed one shrinks the radius to a quarter (4^-60 ~ 1e-36)
+_ACCEPT_RATIO = 1e-4  # a trial step is taken when it gains this share of the decrease its linear model predicts
+
+
 def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, project=None, on_boundary=None):
     """Minimise the sum of squared residuals ``fun(theta).eps`` over the free parameters.
 
@@ -538,7 +560,7 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
         gn_norm = float(np.linalg.norm(gn))
         radius = gn_norm if radius is None else radius
         improved = False
-        for _ in range(60):
+        for _ in range(_STEP_TRIALS):
             if gn_norm <= radius:
                 coef = gn
             else:
@@ -559,7 +581,7 @@ def levenberg_marquardt(fun, theta0, *, max_iter, tol, free=None, display=None, 
             except (np.linalg.LinAlgError, ValueError, FloatingPointError):
                 ok = False  # a wild trial step: treat as no decrease
             ratio = (ev.V - ev_new.V) / model_drop if ok and model_drop > 0 else 0.0
-            if ok and ratio > 1e-4:
+            if ok and ratio > _ACCEPT_RATIO:
                 improved = True
                 break
             radius = 0.25 * d_norm

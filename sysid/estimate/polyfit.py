@@ -324,19 +324,6 @@ def _opts(options, max_iter, tol, initial, focus, display, offsets):
     return PEMOptions(max_iter=max_iter, tol=tol, initial=initial, focus=focus, display=display, offsets=offsets)
 
 
-_SEARCH_DOC = """
-    Orders as MATLAB's: ``nb`` coefficients of B after ``nk`` leading zeros.  ``b_factor``
-    (optional): a known factor of B held fixed, e.g. ``(1, -1)`` for a zero at z = 1 (the
-    tilt rate of a balancing robot); ``nb`` still counts the whole B.
-    Keyword options (or ``options=PEMOptions(...)``, which then wins): ``max_iter``,
-    ``tol``, ``initial`` ("zero" | "estimate"), ``focus`` ("prediction" | "simulation"),
-    ``display`` (callable), ``offsets`` ("none" | "estimate": constant offsets per segment
-    estimated with the model); see :class:`~sysid.estimate.spec.PEMOptions`.  ``theta0``:
-    starting parameters (e.g. ``PEMResult.start_parameters()`` of an earlier fit).
-    Returns a :class:`PEMResult`.
-"""
-
-
 def _spec(structure, *, nb, b_factor, **orders):
     """PolySpec from the orders of the whole B (``nb`` coefficients, a known ``b_factor`` included)."""
     if b_factor is None:
@@ -351,29 +338,140 @@ def _spec(structure, *, nb, b_factor, **orders):
 
 def arx(data, *, na, nb, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
         focus="prediction", display=None, offsets="none", theta0=None):
+    """ARX model ``A y = B u + e``: least-squares start, then the prediction-error search.
+
+    Parameters
+    ----------
+    data : IOData
+        One input, one output; every experiment (segment) keeps its own initial conditions.
+    na, nb, nk : int
+        Orders as MATLAB's: ``na`` coefficients of A, ``nb`` of B after ``nk`` leading zeros
+        (the input delay in samples).
+    b_factor : sequence of float, optional
+        A known factor of B held fixed (powers of ``q^-1``), e.g. ``(1, -1)`` for a zero at
+        z = 1 (the tilt rate of a balancing robot); ``nb`` still counts the whole B.
+    options : PEMOptions, optional
+        The search options; given, it wins over the keywords below.
+    max_iter, tol, initial, focus, display, offsets
+        The fields of :class:`~sysid.estimate.spec.PEMOptions` (``initial`` "zero" |
+        "estimate", ``focus`` "prediction" | "simulation", ``offsets`` "none" | "estimate":
+        a constant offset per segment estimated with the model).
+    theta0 : ndarray, optional
+        Starting parameters, e.g. ``PEMResult.start_parameters()`` of an earlier fit.
+
+    Returns
+    -------
+    PEMResult
+        The estimate (``model``), its search, criteria and fit % on the estimation data.
+
+    Examples
+    --------
+    >>> from sysid.sim.generators import closed_loop_poly
+    >>> data, _ = closed_loop_poly(A=[1, -0.8], B=[0, 0.5], controller=None, N=2000, noise_std=0.1, seed=0)
+    >>> arx(data, na=1, nb=1).parameters.round(2)
+    array([-0.8,  0.5])
+    """
     return pem(data, _spec("arx", na=na, nb=nb, nk=nk, b_factor=b_factor),
                options=_opts(options, max_iter, tol, initial, focus, display, offsets), theta0=theta0)
 
 
 def armax(data, *, na, nb, nc, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
           focus="prediction", display=None, offsets="none", theta0=None):
+    """ARMAX model ``A y = B u + C e`` by prediction-error minimisation (Hannan-Rissanen start).
+
+    Consistent in closed loop (the noise model is estimated with the plant), and ``A`` may be
+    unstable: the paper's tilt model, ARMAX(7, 7, 7, 3).
+
+    Parameters
+    ----------
+    data : IOData
+        One input, one output.
+    na, nb, nc, nk : int
+        Coefficients of A, of B (after ``nk`` leading zeros) and of C.
+    b_factor, options, max_iter, tol, initial, focus, display, offsets, theta0
+        As for :func:`arx`.
+
+    Returns
+    -------
+    PEMResult
+        ``model.A``, ``model.B``, ``model.C`` with the covariance, the criteria and the fit.
+
+    Examples
+    --------
+    Closed loop under a proportional controller ``u = r - 0.1 y(t-1)``:
+
+    >>> from sysid.sim.generators import closed_loop_poly
+    >>> data, _ = closed_loop_poly(A=[1, -1.5, 0.7], B=[0, 1.0, 0.5], C=[1, 0.4], controller=([0.0, 0.1], [1.0]),
+    ...                            N=4000, noise_std=0.1, seed=1)
+    >>> armax(data, na=2, nb=2, nc=1).parameters.round(2)
+    array([-1.5 ,  0.7 ,  1.  ,  0.5 ,  0.39])
+    """
     return pem(data, _spec("armax", na=na, nb=nb, nc=nc, nk=nk, b_factor=b_factor),
                options=_opts(options, max_iter, tol, initial, focus, display, offsets), theta0=theta0)
 
 
 def oe(data, *, nb, nf, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
        focus="prediction", display=None, offsets="none", theta0=None):
+    """Output-error model ``y = B/F u + e`` by prediction-error minimisation.
+
+    The start fits ``B/F`` to a long ARX model on the unit circle (Sanathanan-Koerner).  White
+    output noise is assumed: biased in closed loop, where :func:`bj` is not.
+
+    Parameters
+    ----------
+    data : IOData
+        One input, one output.
+    nb, nf, nk : int
+        Coefficients of B (after ``nk`` leading zeros) and of F.
+    b_factor, options, max_iter, tol, initial, focus, display, offsets, theta0
+        As for :func:`arx`.
+
+    Returns
+    -------
+    PEMResult
+        ``model.B`` and ``model.F`` (``C = D = 1``) with their covariance.
+
+    Examples
+    --------
+    >>> from sysid.sim.generators import closed_loop_poly
+    >>> data, _ = closed_loop_poly(B=[0, 0.5], F=[1, -0.9], controller=None, N=3000, noise_std=0.1, seed=2)
+    >>> oe(data, nb=1, nf=1).parameters.round(2)
+    array([ 0.5, -0.9])
+    """
     return pem(data, _spec("oe", nb=nb, nf=nf, nk=nk, b_factor=b_factor),
                options=_opts(options, max_iter, tol, initial, focus, display, offsets), theta0=theta0)
 
 
 def bj(data, *, nb, nc, nd, nf, nk=1, b_factor=None, options=None, max_iter=50, tol=None, initial="estimate",
        focus="prediction", display=None, offsets="none", theta0=None):
+    """Box-Jenkins model ``y = B/F u + C/D e`` by prediction-error minimisation.
+
+    Plant and noise have their own denominators (the start: ``B/F`` as for :func:`oe`, then
+    Hannan-Rissanen for ``C/D`` on the output-error residuals); consistent in closed loop.  The
+    paper's wheel model is BJ(nb=3, nc=3, nd=3, nf=7, nk=1).
+
+    Parameters
+    ----------
+    data : IOData
+        One input, one output.
+    nb, nc, nd, nf, nk : int
+        Coefficients of B (after ``nk`` leading zeros), C, D and F.
+    b_factor, options, max_iter, tol, initial, focus, display, offsets, theta0
+        As for :func:`arx`.
+
+    Returns
+    -------
+    PEMResult
+        All four polynomials, ``A = 1``; ``fit_simulation`` when ``F`` is stable.
+
+    Examples
+    --------
+    >>> from sysid.sim.generators import closed_loop_poly
+    >>> data, _ = closed_loop_poly(B=[0, 0.5], F=[1, -0.9], C=[1, 0.5], D=[1, -0.7],
+    ...                            controller=([0.0, 0.3], [1.0]), N=4000, noise_std=0.1, seed=3)
+    >>> r = bj(data, nb=1, nc=1, nd=1, nf=1)
+    >>> r.model.parameter_names, r.parameters.round(2)
+    (('b1', 'c1', 'd1', 'f1'), array([ 0.5 ,  0.52, -0.7 , -0.9 ]))
+    """
     return pem(data, _spec("bj", nb=nb, nc=nc, nd=nd, nf=nf, nk=nk, b_factor=b_factor),
                options=_opts(options, max_iter, tol, initial, focus, display, offsets), theta0=theta0)
-
-
-arx.__doc__ = "ARX model ``A y = B u + e`` (least-squares start, then the PEM search).\n" + _SEARCH_DOC
-armax.__doc__ = "ARMAX model ``A y = B u + C e`` by prediction-error minimisation.\n" + _SEARCH_DOC
-oe.__doc__ = "Output-error model ``y = B/F u + e`` by prediction-error minimisation.\n" + _SEARCH_DOC
-bj.__doc__ = "Box-Jenkins model ``y = B/F u + C/D e`` by prediction-error minimisation.\n" + _SEARCH_DOC

@@ -158,7 +158,7 @@ class PEMOptions:
     tol: float | None = None
     initial: str = "estimate"
     focus: str = "prediction"
-    display: Callable | None = None
+    display: Callable[[str], None] | None = None
     offsets: str = "none"
     restarts: int = 2
 
