@@ -125,8 +125,8 @@ def structure_table(ident, ds, weights):
         for key in keys:
             p = weights[key][0].parts()
             print(f"{key:<11} {1e3 * t:>7.0f} {mem.na:>3} {mem.n_fir:>4} {mem.n_rep:>4} {mem.n_parameters:>6} "
-                  f"{mem.n_samples:>6} {p['variance_median']:>9.3g} {p['structure_median']:>10.3g} "
-                  f"{100 * p['structure_dominates']:>9.0f}%")
+                  f"{mem.n_samples:>6} {p.variance_median:>9.3g} {p.structure_median:>10.3g} "
+                  f"{100 * p.structure_dominates:>9.0f}%")
 
 
 def coverage_table(seeds):
@@ -164,7 +164,7 @@ def coverage_table(seeds):
                 cv.append(np.mean(rel[b] <= wv.magnitude(om)[b]))
                 cs.append(np.mean(rel[b] <= w.magnitude(om)[b]))
                 p = w.parts()
-                ratio.append(p["structure_median"] / p["variance_median"])
+                ratio.append(p.structure_median / p.variance_median)
             runs = f"{sum(c >= 0.95 for c in cv)}/{seeds} / {sum(c >= 0.95 for c in cs)}/{seeds}"
             print(f"{plant:<7} {loop:<13} {runs:>29} {np.median(cv):>17.2f} {np.median(cs):>21.2f} "
                   f"{np.median(ratio):>11.2f}", flush=True)

@@ -30,7 +30,7 @@ For a nominal model ``G0`` the plant set is
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 from scipy import linalg, optimize, signal, stats
@@ -41,7 +41,7 @@ from .models.frequency import poly_response, poly_values, tf_response, unit_dela
 from .models.polynomial import PolynomialModel
 from .models.process import first_order_zoh
 
-__all__ = ["UncertaintyWeight", "ModelErrorModel", "weight_grid", "sampled_responses", "envelope",
+__all__ = ["UncertaintyWeight", "EnvelopeParts", "ModelErrorModel", "weight_grid", "sampled_responses", "envelope",
            "model_error_model", "structural_envelope", "fit_weight", "uncertainty"]
 
 KINDS = ("multiplicative", "additive")
@@ -681,6 +681,30 @@ def structural_envelope(result, mem, omega, *, confidence=0.95, kind="multiplica
 
 
 @dataclass(frozen=True)
+class EnvelopeParts:
+    """How the envelope splits into the parameter spread (variance) and the structural part.
+
+    Attributes
+    ----------
+    variance_median, structure_median : float
+        Medians over the grid of the two parts.
+    structure_share_median : float
+        Median of ``structure / (variance + structure)``.
+    structure_dominates : float
+        Fraction of the grid where the structural part is the larger.
+    """
+
+    variance_median: float
+    structure_median: float
+    structure_share_median: float
+    structure_dominates: float
+
+    def to_dict(self):
+        """The ``parts`` entry of uncertainty.json."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
 class UncertaintyWeight:
     """A stable, minimum-phase weight covering a model's error envelope.
 
@@ -755,19 +779,16 @@ class UncertaintyWeight:
 
         Returns
         -------
-        dict or None
-            ``variance_median``, ``structure_median`` (medians over the grid of the two parts),
-            ``structure_share_median`` (median of ``structure / envelope``) and
-            ``structure_dominates`` (fraction of the grid where the structural part is the
-            larger); None without a structural part.
+        EnvelopeParts or None
+            None without a structural part.
         """
         if self.structure_envelope is None or self.variance_envelope is None:
             return None
         v, s = self.variance_envelope, self.structure_envelope
         tot = np.where(v + s > 0, v + s, 1.0)
-        return {"variance_median": float(np.median(v)), "structure_median": float(np.median(s)),
-                "structure_share_median": float(np.median(s / tot)),
-                "structure_dominates": float(np.mean(s > v))}
+        return EnvelopeParts(variance_median=float(np.median(v)), structure_median=float(np.median(s)),
+                             structure_share_median=float(np.median(s / tot)),
+                             structure_dominates=float(np.mean(s > v)))
 
     def describe(self):
         var = "s" if self.domain == "continuous" else "z"
@@ -779,8 +800,8 @@ class UncertaintyWeight:
         p = self.parts()
         if p is not None:
             s = self.structure
-            text += (f"; envelope = variance (median {p['variance_median']:.3g}) + structure (median "
-                     f"{p['structure_median']:.3g}, larger at {100 * p['structure_dominates']:.0f} % of the grid; "
+            text += (f"; envelope = variance (median {p.variance_median:.3g}) + structure (median "
+                     f"{p.structure_median:.3g}, larger at {100 * p.structure_dominates:.0f} % of the grid; "
                      f"model error model na={s['na']}, fir={s['n_fir']}, passes={s['basis_passes']}, "
                      f"{s['parameters']} parameters, N={s['samples']})")
         elif self.structure is not None and "skipped" in self.structure:
@@ -793,6 +814,7 @@ class UncertaintyWeight:
         def lst(a):
             return None if a is None else np.asarray(a, float).tolist()
 
+        parts = self.parts()
         return {
             "kind": self.kind, "domain": self.domain, "order": self.order,
             "numerator": self.numerator.tolist(), "denominator": self.denominator.tolist(),
@@ -805,7 +827,7 @@ class UncertaintyWeight:
             "envelope_structure": lst(self.structure_envelope),
             "model_error": lst(self.model_error),
             "structure": self.structure,
-            "parts": self.parts(),
+            "parts": None if parts is None else parts.to_dict(),
         }
 
 

@@ -84,7 +84,7 @@ def test_weight_covers_the_structural_error_of_a_first_order_fit(loop):
     assert all(x["cover_variance_only"] < 0.5 for x in res), [x["cover_variance_only"] for x in res]
     for x in res:
         p = x["parts"]
-        assert p["structure_median"] > 5 * p["variance_median"] and p["structure_dominates"] > 0.9
+        assert p.structure_median > 5 * p.variance_median and p.structure_dominates > 0.9
         # the bound is |G_err| + 2.45 sigma: close to the truth where the error is large, not a blanket
         assert x["bound_over_truth"] < 1.5, x["bound_over_truth"]
         assert x["weight"].tightness_max >= 1.0 and x["weight"].structure["criterion"] == "bic"
@@ -98,7 +98,7 @@ def test_correct_structure_keeps_the_structural_part_small(loop):
         p = x["parts"]
         # comparable to the variance part (about equal: the error model's basis holds the nominal
         # mode, whose uncertainty the parameter covariance also holds), not the 10-20x of a bias
-        assert p["structure_median"] < 1.5 * p["variance_median"], p
+        assert p.structure_median < 1.5 * p.variance_median, p
         assert x["inflation"] < 3.0, x["inflation"]
 
 
@@ -191,6 +191,6 @@ def test_real_motor_models_get_their_structural_error():
     for key in ("theta1_u1", "theta2_u2"):
         w = weights[key][0]
         p = w.parts()
-        assert p["structure_median"] > 5 * p["variance_median"] and p["structure_dominates"] > 0.9, p
+        assert p.structure_median > 5 * p.variance_median and p.structure_dominates > 0.9, p
         np.testing.assert_allclose(w.envelope, w.variance_envelope + w.structure_envelope)
         assert np.all(w.magnitude(w.frequencies) >= w.envelope)
