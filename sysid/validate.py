@@ -47,7 +47,7 @@ from .estimate.threads import single_blas_thread
 from .metrics import fit_percent
 from .models.process import ProcessModel
 
-__all__ = ["compare", "CompareResult", "resid", "ResidResult", "select_order", "INITIAL"]
+__all__ = ["compare", "CompareResult", "resid", "ResidResult", "select_order", "OrderSelection", "INITIAL"]
 
 INITIAL = ("estimate", "zero")
 """Valid ``initial`` options of :func:`compare` and :func:`resid`."""
@@ -571,6 +571,26 @@ def resid(model, data, *, max_lag=25, alpha=0.01, initial="estimate", skip=None)
                        null_mean, float(alpha))
 
 
+@dataclass(frozen=True)
+class OrderSelection:
+    """Result of :func:`select_order`.
+
+    Attributes
+    ----------
+    best : tuple
+        The orders with the smallest criterion.
+    table : tuple of (tuple, float)
+        Every order tried with its criterion value, best first.
+    structure : str
+    criterion : str
+    """
+
+    best: tuple
+    table: tuple
+    structure: str
+    criterion: str
+
+
 def select_order(data, *, structure, grid, criterion="aic", nk=1, options=None):
     """Order selection by an information criterion (like MATLAB's ``arxstruc``/``selstruc``).
 
@@ -586,10 +606,9 @@ def select_order(data, *, structure, grid, criterion="aic", nk=1, options=None):
 
     Returns
     -------
-    best : tuple
-        The orders with the smallest criterion.
-    table : list of (orders, value)
-        Every order tried with its criterion value, sorted best first.
+    OrderSelection
+        ``best`` (the orders with the smallest criterion) and ``table`` (every order tried with
+        its criterion value, best first).
     """
     check_choice("structure", structure, ("arx", "armax"))
     check_choice("criterion", criterion, ("aic", "bic", "fpe"))
@@ -607,4 +626,4 @@ def select_order(data, *, structure, grid, criterion="aic", nk=1, options=None):
     if not rows:
         raise InputError("grid is empty")
     rows.sort(key=lambda t: t[1])
-    return rows[0][0], rows
+    return OrderSelection(best=rows[0][0], table=tuple(rows), structure=structure, criterion=criterion)

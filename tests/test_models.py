@@ -142,9 +142,10 @@ def test_compare_and_resid_on_the_true_model():
 def test_select_order_finds_the_true_arx_order():
     A, B = np.r_[1, -1.2, 0.5], np.r_[0, 1.0, -0.4]
     d, _ = closed_loop_poly(A=A, B=B, controller=None, N=6000, noise_std=0.1, seed=5)
-    best, table = sysid.select_order(d, structure="arx", grid=[(na, nb) for na in (1, 2, 3) for nb in (1, 2, 3)],
-                                     criterion="bic")
-    assert best == (2, 2) and len(table) == 9
+    sel = sysid.select_order(d, structure="arx", grid=[(na, nb) for na in (1, 2, 3) for nb in (1, 2, 3)],
+                             criterion="bic")
+    assert sel.best == (2, 2) and len(sel.table) == 9 and sel.table[0][0] == sel.best and sel.criterion == "bic"
+    assert all(a[1] <= b[1] for a, b in zip(sel.table, sel.table[1:]))
 
 
 def test_compare_checks_dimensions():
