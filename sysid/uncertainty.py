@@ -790,7 +790,8 @@ class UncertaintyWeight:
                              structure_share_median=float(np.median(s / tot)),
                              structure_dominates=float(np.mean(s > v)))
 
-    def describe(self):
+    def summary(self):
+        """One line for a reader: order, ``|W|`` at the grid's ends, tightness, and the envelope's parts."""
         var = "s" if self.domain == "continuous" else "z"
         k = self.magnitude(np.array([self.frequencies[0], self.frequencies[-1]]))
         text = (f"{self.kind} W({var}) order {self.order}: |W| {k[0]:.3g} at {self.frequencies[0]:.3g} rad/s, "

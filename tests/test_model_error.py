@@ -88,6 +88,7 @@ def test_weight_covers_the_structural_error_of_a_first_order_fit(loop):
         # the bound is |G_err| + 2.45 sigma: close to the truth where the error is large, not a blanket
         assert x["bound_over_truth"] < 1.5, x["bound_over_truth"]
         assert x["weight"].tightness_max >= 1.0 and x["weight"].structure["criterion"] == "bic"
+        assert "+ structure (median" in x["weight"].summary()
 
 
 @pytest.mark.parametrize("loop", ["open", "closed-white"])

@@ -63,7 +63,7 @@ def test_weights_are_stable_minimum_phase_and_cover_every_grid_point(order, doma
     assert w.tightness_max >= 1.0 and w.tightness_median >= 1.0
     # the envelope is the stated quantile of the sampled errors (no data: no structural part)
     np.testing.assert_allclose(w.envelope, np.quantile(errs, 0.95, axis=0))
-    assert w.structure_envelope is None and w.parts() is None and "variance only" in w.describe()
+    assert w.structure_envelope is None and w.parts() is None and "variance only" in w.summary()
     sys = w.to_control()
     assert (sys.dt == 0.005) if domain == "discrete" else (sys.dt == 0)
 

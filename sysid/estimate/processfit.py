@@ -489,6 +489,7 @@ class ProcessResult:
     T_std = property(lambda self: self.model.T_std)
 
     def summary(self):
+        """A readable multi-line summary (gains and time constants with standard errors, fit, search)."""
         m = self.model
         lines = [f"first-order process model {', '.join(m.input_names)} -> {m.output_name}, Ts = {m.Ts:g} s, "
                  f"N = {self.n_samples}"]
