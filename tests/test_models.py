@@ -88,6 +88,8 @@ def test_polynomial_json_round_trip():
         np.testing.assert_array_equal(getattr(m, k), getattr(r.model, k))
     np.testing.assert_array_equal(m.cov, r.cov)
     assert doc["structure"] == "bj" and doc["nk"] == 1 and len(doc["parameters"]["names"]) == 16
+    assert doc["orders"] == {"na": 0, "nb": 3, "nc": 3, "nd": 3, "nf": 7, "nk": 1}
+    assert m.orders == r.model.orders and (m.orders.nf, m.orders.nk) == (7, 1)
 
 
 def test_process_model_json_and_frequency_response():

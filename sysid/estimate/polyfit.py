@@ -159,8 +159,7 @@ class PEMResult:
         m, sp = self.model, self.spec
         o = m.orders
         head = f"{sp.structure.upper()} model {m.input_name} -> {m.output_name}, Ts = {m.Ts:g} s"
-        ords = ", ".join(f"{k}={o[k]}" for k in ("na", "nb", "nc", "nd", "nf", "nk")
-                         if o[k] or k in ("nb", "nk"))
+        ords = ", ".join(f"{k}={v}" for k, v in o.to_dict().items() if v or k in ("nb", "nk"))
         lines = [head, f"orders: {ords}; {len(m.parameter_names)} parameters, N = {self.n_samples}", ""]
         lines.append(f"{'param':>7} {'estimate':>13} {'std':>11}")
         for name, val, sd in zip(m.parameter_names, m.parameters, m.std):

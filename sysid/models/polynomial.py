@@ -16,7 +16,7 @@ predicts with an unstable ``A`` (a balancing robot's tilt).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from scipy import signal, stats
@@ -24,7 +24,7 @@ from scipy import signal, stats
 from ..errors import DataError, InputError
 from .frequency import FrequencyResponse, poly_values, unit_delay
 
-__all__ = ["PolynomialModel", "check_siso"]
+__all__ = ["PolynomialModel", "Orders", "check_siso"]
 
 
 def _arr(p):
@@ -53,6 +53,32 @@ def _impulse(num, den, k):
     x = np.zeros(k)
     x[0] = 1.0
     return signal.lfilter(num, den, x)
+
+
+@dataclass(frozen=True)
+class Orders:
+    """Orders of a polynomial model as MATLAB counts them.
+
+    Attributes
+    ----------
+    na, nc, nd, nf : int
+        Coefficients of A, C, D, F after their leading 1.
+    nb : int
+        Coefficients of B after its ``nk`` leading zeros.
+    nk : int
+        Input delay, samples.
+    """
+
+    na: int
+    nb: int
+    nc: int
+    nd: int
+    nf: int
+    nk: int
+
+    def to_dict(self):
+        """``{"na": .., "nb": .., "nc": .., "nd": .., "nf": .., "nk": ..}`` (models.json)."""
+        return asdict(self)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -113,9 +139,9 @@ class PolynomialModel:
 
     @property
     def orders(self):
-        """``dict(na, nb, nc, nd, nf, nk)``."""
-        return {"na": len(self.A) - 1, "nb": len(self.B) - self.nk, "nc": len(self.C) - 1,
-                "nd": len(self.D) - 1, "nf": len(self.F) - 1, "nk": self.nk}
+        """The model's :class:`Orders` (``na, nb, nc, nd, nf, nk``)."""
+        return Orders(na=len(self.A) - 1, nb=len(self.B) - self.nk, nc=len(self.C) - 1, nd=len(self.D) - 1,
+                      nf=len(self.F) - 1, nk=self.nk)
 
     @property
     def parameters(self):
@@ -303,7 +329,7 @@ class PolynomialModel:
             "output": self.output_name,
             "Ts": self.Ts,
             "nk": self.nk,
-            "orders": self.orders,
+            "orders": self.orders.to_dict(),
             "A": self.A.tolist(), "B": self.B.tolist(), "C": self.C.tolist(),
             "D": self.D.tolist(), "F": self.F.tolist(),
             "noise_variance": float(self.noise_variance),
