@@ -155,7 +155,7 @@ def coverage_table(seeds):
             for seed in range(seeds):
                 d = make(B, F, loop, seed)
                 r = sysid.process_model(d)
-                w, _ = uncertainty(r, data=d)
+                w = uncertainty(r, data=d)
                 om = w.frequencies
                 b = (om >= 0.5) & (om <= 0.8 * np.pi / Ts)
                 G0 = nominal_response(r, om)
@@ -182,7 +182,7 @@ def real_table(path, schema):
         first, second = (sysid.IOData(y=y[s], u=u[s], Ts=Ts) for s in (slice(0, h), slice(h, None)))
         for label, est, ref_data in (("BJ(3,3,3,3), same data", d, d), ("BJ(3,3,3,3), 2nd half", first, second)):
             r = sysid.process_model(est)
-            w, _ = uncertainty(r, data=est)
+            w = uncertainty(r, data=est)
             wv = fit_weight(w.frequencies, w.variance_envelope, order=2)
             ref = sysid.bj(ref_data, nb=3, nc=3, nd=3, nf=3, nk=1)
             om = w.frequencies

@@ -50,7 +50,7 @@ def one_draw(model, seed, options):
         except sysid.InputError:
             pass
     mem = model_error_model(result, data, criterion=options.error_criterion) if options.structure else None
-    weight, _ = uncertainty(result, refits=refits, model_error=mem, order=options.order, domain=options.domain,
+    weight = uncertainty(result, refits=refits, model_error=mem, order=options.order, domain=options.domain,
                             kind=options.kind, confidence=options.confidence, n_samples=options.n_samples,
                             seed=options.seed)
     t = draw.truth

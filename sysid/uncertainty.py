@@ -735,6 +735,9 @@ class UncertaintyWeight:
     structure : dict or None
         The model error model (orders, samples, criterion; see :meth:`ModelErrorModel.to_dict`),
         or ``{"skipped": reason}``; None when no estimation data were given.
+    errors : ndarray (n_models, n_freq) or None
+        From :func:`uncertainty`: the individual relative (or additive) errors of the sampled
+        models, then of the refits, behind the variance part (for plots; not in ``to_dict``).
     """
 
     kind: str
@@ -754,6 +757,7 @@ class UncertaintyWeight:
     structure_envelope: np.ndarray | None = None
     model_error: np.ndarray | None = None
     structure: dict | None = field(default=None)
+    errors: np.ndarray | None = None
 
     def magnitude(self, omega):
         """|W| at ``omega`` (rad/s)."""
@@ -1046,9 +1050,9 @@ def uncertainty(result, *, refits=(), data=None, model_error=None, order=2, doma
 
     Returns
     -------
-    weight : UncertaintyWeight
-    errors : ndarray (n_models, n_freq)
-        The individual relative (or additive) errors of the sampled and refitted models, for plots.
+    UncertaintyWeight
+        With ``errors``, the individual relative (or additive) errors of the sampled and refitted
+        models (for plots).
     """
     check_choice("kind", kind, KINDS)
     Ts = result.model.Ts
@@ -1062,10 +1066,10 @@ def uncertainty(result, *, refits=(), data=None, model_error=None, order=2, doma
     if model_error is None:
         w = fit_weight(omega, env_var, order=order, domain=domain, Ts=Ts, confidence=confidence,
                        n_sampled=n_samples, n_refits=len(R), kind=kind)
-        return replace(w, variance_envelope=env_var), errs
+        return replace(w, variance_envelope=env_var, errors=errs)
     env_struct, est = structural_envelope(result, model_error, omega, confidence=confidence, kind=kind, input=input)
     env = env_var + env_struct
     w = fit_weight(omega, env, order=order, domain=domain, Ts=Ts, confidence=confidence, n_sampled=n_samples,
                    n_refits=len(R), kind=kind)
     return replace(w, variance_envelope=env_var, structure_envelope=env_struct, model_error=est,
-                   structure=model_error.to_dict()), errs
+                   structure=model_error.to_dict(), errors=errs)

@@ -61,8 +61,8 @@ def runs(B, F, loop):
     for seed in SEEDS:
         d = data(B, F, loop, seed)
         r = sysid.process_model(d)
-        w, _ = uncertainty(r, data=d)
-        wv, _ = uncertainty(r)
+        w = uncertainty(r, data=d)
+        wv = uncertainty(r)
         om = w.frequencies
         b = band(om)
         rel = true_relative_error(r, B, F, om)

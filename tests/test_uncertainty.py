@@ -32,8 +32,8 @@ def test_truth_lies_in_the_covered_set_in_most_runs():
         d, _ = closed_loop_poly(B=BJ_B, F=BJ_F, C=BJ_C, D=BJ_D, controller=BJ_CONTROLLER, N=12000, noise_std=0.1,
                                 seed=200 + seed)
         r = sysid.bj(d, nb=3, nc=3, nd=3, nf=7, nk=1)
-        w, _ = uncertainty(r, order=2, confidence=0.95, seed=seed)
-        ws, _ = uncertainty(r, data=d, order=2, confidence=0.95, seed=seed)
+        w = uncertainty(r, order=2, confidence=0.95, seed=seed)
+        ws = uncertainty(r, data=d, order=2, confidence=0.95, seed=seed)
         om = w.frequencies
         band = om < 0.8 * np.pi / 0.005  # the PRBS excites the whole band; keep off Nyquist
         rel = true_relative_error(r, om)
@@ -52,7 +52,7 @@ def test_truth_lies_in_the_covered_set_in_most_runs():
 @pytest.mark.parametrize("domain", ["continuous", "discrete"])
 def test_weights_are_stable_minimum_phase_and_cover_every_grid_point(order, domain):
     r = bj_fit(1, 8000)
-    w, errs = uncertainty(r, order=order, domain=domain)
+    w = uncertainty(r, order=order, domain=domain)
     assert w.order == order and len(w.poles()) == order
     if domain == "continuous":
         assert np.all(w.poles().real < 0) and np.all(w.zeros().real < 0)
@@ -62,15 +62,15 @@ def test_weights_are_stable_minimum_phase_and_cover_every_grid_point(order, doma
     assert np.all(mag >= w.envelope)
     assert w.tightness_max >= 1.0 and w.tightness_median >= 1.0
     # the envelope is the stated quantile of the sampled errors (no data: no structural part)
-    np.testing.assert_allclose(w.envelope, np.quantile(errs, 0.95, axis=0))
+    np.testing.assert_allclose(w.envelope, np.quantile(w.errors, 0.95, axis=0))
     assert w.structure_envelope is None and w.parts() is None and "variance only" in w.summary()
     sys = w.to_control()
     assert (sys.dt == 0.005) if domain == "discrete" else (sys.dt == 0)
 
 
 def test_more_data_gives_a_smaller_weight():
-    small = uncertainty(bj_fit(3, 6000), order=2)[0]
-    large = uncertainty(bj_fit(3, 60000), order=2)[0]
+    small = uncertainty(bj_fit(3, 6000), order=2)
+    large = uncertainty(bj_fit(3, 60000), order=2)
     w = small.frequencies
     assert np.median(large.magnitude(w)) < 0.6 * np.median(small.magnitude(w))  # ~ 1/sqrt(10) expected
 
@@ -78,16 +78,16 @@ def test_more_data_gives_a_smaller_weight():
 def test_refits_enter_the_envelope():
     r = bj_fit(4, 8000)
     others = [bj_fit(5, 8000), bj_fit(6, 8000)]
-    w, errs = uncertainty(r, refits=others, order=2)
+    w = uncertainty(r, refits=others, order=2)
     G0 = nominal_response(r, w.frequencies)
     for o in others:
         assert np.all(np.abs(nominal_response(o, w.frequencies) - G0) / np.abs(G0) <= w.envelope + 1e-15)
-    assert w.n_refits == 2 and errs.shape[0] == 202
+    assert w.n_refits == 2 and w.errors.shape == (202, len(w.frequencies))
 
 
 def test_additive_weight_covers_absolute_errors():
     r = bj_fit(7, 8000)
-    w, errs = uncertainty(r, kind="additive")
+    w = uncertainty(r, kind="additive")
     G0 = nominal_response(r, w.frequencies)
     env, _ = envelope(G0, [nominal_response(r, w.frequencies)], kind="additive")
     assert np.all(env == 0)
@@ -97,8 +97,8 @@ def test_additive_weight_covers_absolute_errors():
 def test_process_model_weight_for_each_input():
     d, _ = closed_loop_first_order(K=[-0.2004, 0.2009], T=[0.0119, 0.0119], noise_std=0.01, N=4000, seed=3)
     r = sysid.process_model(d)
-    w0, _ = uncertainty(r, input=0)
-    w1, _ = uncertainty(r, input=1)
+    w0 = uncertainty(r, input=0)
+    w1 = uncertainty(r, input=1)
     assert w0.magnitude([1.0])[0] < 0.1 and w1.magnitude([1.0])[0] < 0.1
 
 
