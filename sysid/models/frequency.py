@@ -92,7 +92,7 @@ def poly_response(num, den, omega, Ts):
     --------
     A first-order low-pass ``0.5 q^-1 / (1 - 0.5 q^-1)`` has unit gain at DC:
 
-    >>> abs(poly_response([0.0, 0.5], [1.0, -0.5], [0.0], 0.01)[0])
+    >>> float(abs(poly_response([0.0, 0.5], [1.0, -0.5], [0.0], 0.01)[0]))
     1.0
     """
     return poly_values(num, omega, Ts) / poly_values(den, omega, Ts)
