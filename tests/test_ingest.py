@@ -605,3 +605,108 @@ def test_odd_bytes_and_headers(tmp_path):
     assert [c.line for c in read_log(tmp_path / "v.csv", options=OPT).report.corrupt_lines] == [303]
     p = make_log(tmp_path / "ts.csv", lines, extra_meta=[("Ts", "0.0050")])
     assert read_log(p, options=OPT).report.kept == 300
+
+
+def test_an_empty_or_text_extra_column_of_a_canonical_log_is_set_aside(tmp_path):
+    """A trailing empty column (a spreadsheet's), or a note column, made every row corrupt; the
+    canonical columns (t included) stay strict."""
+    lines = [row(k, k) for k in range(300)]
+    for extra, cell in (("note", ""), ("note", "ok")):
+        lg = read_log(make_log(tmp_path / "e.csv", [ln + "," + cell for ln in lines], header=HEADER + "," + extra),
+                      options=OPT)
+        r = lg.report
+        assert (r.kept, r.corrupt) == (300, 0) and "note" not in lg.segments[0].signals
+        assert any("'note' (from line 4)" in w for w in r.warnings)
+    bad_t = lines.copy()
+    bad_t[10] = bad_t[10].replace(",0.050000,", ",x,")
+    r = read_log(make_log(tmp_path / "t.csv", bad_t), options=OPT).report
+    assert [c.line for c in r.corrupt_lines] == [14] and not r.warnings
+
+
+@pytest.mark.parametrize("with_t", [True, False])
+@pytest.mark.parametrize("fault", ["dup", "swap"])
+def test_a_restart_or_long_gap_with_a_duplicate_or_swap_right_after_it(tmp_path, with_t, fault):
+    """One duplicate or swapped pair within the 10 rows that confirm a reboot (or a 33,000-sample
+    gap) broke the confirmation: the sessions were swapped and thousands of samples invented."""
+    def disturb(seqs, ts, at):
+        seqs, ts = list(seqs), list(ts)
+        if fault == "dup":
+            seqs.insert(at + 1, seqs[at])
+            ts.insert(at + 1, ts[at])
+        else:
+            seqs[at + 2], seqs[at + 3] = seqs[at + 3], seqs[at + 2]
+            ts[at + 2], ts[at + 3] = ts[at + 3], ts[at + 2]
+        return seqs, ts
+
+    seqs, ts = disturb(list(range(10000, 12000)) + list(range(2000)), [k * 0.005 for k in range(4000)], 2000)
+    r = read_log(_log_of(tmp_path, "r.csv", seqs, ts, t=with_t), options=OPT01).report
+    assert (r.counter_restarts, r.missing_samples) == ((2004,), 0)
+    assert r.kept == 4000 and r.reordered == (fault == "swap")
+    if with_t:
+        ks = list(range(1000)) + [34000 + k for k in range(1000)]
+        seqs, ts = disturb([k % 65536 for k in ks], [k * 0.005 for k in ks], 1000)
+        r = read_log(_log_of(tmp_path, "g.csv", seqs, ts), options=OPT01).report
+        assert (r.missing_samples, r.counter_restarts, [s.length for s in r.segments]) == (33000, (), [1000, 1000])
+
+
+def test_a_long_gap_with_a_swap_just_before_it_is_measured(tmp_path):
+    ks = list(range(1000)) + [34000 + k for k in range(1000)]
+    ks[994], ks[995] = ks[995], ks[994]
+    r = read_log(_log_of(tmp_path, "g.csv", [k % 65536 for k in ks], [k * 0.005 for k in ks]), options=OPT01).report
+    assert (r.missing_samples, r.counter_restarts, r.reordered) == (33000, (), 1)
+
+
+@pytest.mark.parametrize("with_t", [True, False])
+def test_two_corrupted_counters_at_either_end_are_corrupt_lines(tmp_path, with_t):
+    s = list(range(1, 3001))
+    s[0], s[1], s[-2], s[-1] = 9000, 17000, 40000, 123
+    r = read_log(_log_of(tmp_path, "c.csv", s, t=with_t), options=OPT01).report
+    assert [c.line for c in r.corrupt_lines] == [4, 5, 3002, 3003]
+    assert (r.missing_samples, r.counter_restarts, len(r.segments)) == (0, (), 1)
+
+
+def test_a_reboot_of_an_idle_robot_is_not_a_retransmission(tmp_path):
+    """Both sessions start with 50 identical rows of zeros (the robot idle, t restarting): not a
+    retransmitted block; the 950 rows after them differ, so it is a reboot (before: 950 real
+    packets dropped as conflicts)."""
+    lines = []
+    for session, bump in ((3000, 0.0), (1000, 1.0)):
+        for k in range(session):
+            f = row(k, k, bump=bump).split(",")
+            if k < 50:
+                f[2:] = ["0"] * 6
+            lines.append(",".join(f))
+    r = read_log(make_log(tmp_path / "i.csv", lines), options=OPT01).report
+    assert (r.counter_restarts, r.conflicts, r.duplicates, r.kept) == ((3004,), 0, 0, 4000)
+
+
+@pytest.mark.parametrize("seqs, ts", [
+    (list(range(3000)) + [(27536 + k) % 65536 for k in range(1000)], [k * 0.005 for k in range(4000)]),
+    ([40000, 40001] + list(range(11)), [0.0, 0.005] + [k * 0.005 for k in range(11)]),
+])
+def test_a_counter_jump_the_clock_does_not_follow_is_a_restart(tmp_path, seqs, ts):
+    """The counter jumps on by 24,535 (or from 40001 to 0, 'ahead' modulo the range) while the
+    clock moves one period or goes back one: a counter reset, not thousands of lost samples."""
+    r = read_log(_log_of(tmp_path, "j.csv", seqs, ts), options=ReadOptions(min_segment_s=0)).report
+    first = 3000 if len(seqs) > 100 else 2
+    assert (r.counter_restarts, r.missing_samples, r.kept) == ((3 + first + 1,), 0, len(seqs))
+
+
+def test_the_same_samples_in_another_file_are_refused_and_crcrlf_is_a_line_break(tmp_path):
+    """A copy with CRLF line breaks, or with an extra trailing line, holds the same samples (it
+    was counted again); a CRLF file converted twice ends its lines with \\r\\r\\n (2,999 of 3,000
+    lines were corrupt and the last one was kept)."""
+    a = make_log(tmp_path / "a.csv", [row(k, k) for k in range(300)])
+    (tmp_path / "b.csv").write_bytes(a.read_bytes().replace(b"\n", b"\r\n"))
+    (tmp_path / "c.csv").write_bytes(a.read_bytes() + b"\n")
+    for other in ("b.csv", "c.csv"):
+        with pytest.raises(InputError, match=f"{other}: holds the same samples as"):
+            read_logs([a, tmp_path / other])
+    (tmp_path / "d.csv").write_bytes(a.read_bytes().replace(b"\n", b"\r\r\n"))
+    r = read_log(tmp_path / "d.csv", options=OPT).report
+    assert (r.kept, r.corrupt) == (300, 0)
+
+
+def test_a_header_with_a_break_character_is_an_error(tmp_path):
+    with pytest.raises(LogFormatError, match=r"header row holds the character '\\x0b'"):
+        read_log(make_log(tmp_path / "h.csv", [row(k, k) for k in range(30)], header=HEADER + "\v"), options=OPT)

@@ -144,3 +144,25 @@ def test_an_interrupt_during_the_swap_leaves_no_old_folder(tmp_path, monkeypatch
         write_results(out, {"a.json": {"run": 2}})
     assert json.loads((out / "a.json").read_text()) == {"run": 2} and not (out / "figures").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+def test_an_empty_user_folder_or_a_link_in_a_result_folder_is_not_removed(tmp_path):
+    out = tmp_path / "r"
+    write_results(out, {"figures/a.json": {}})
+    (out / "mine").mkdir()
+    with pytest.raises(InputError, match=r"not sysid results \(mine/\)"):
+        write_results(out, {"figures/a.json": {}})
+    (out / "mine").rmdir()
+    (out / "link").symlink_to(tmp_path)
+    with pytest.raises(InputError, match=r"not sysid results \(link\)"):
+        write_results(out, {"figures/a.json": {}})
+
+
+def test_out_as_a_link_to_a_result_folder_replaces_the_folder(tmp_path):
+    """--out L with L a link to an earlier result folder left '.L.*.old' and the stale results."""
+    real = tmp_path / "real"
+    write_results(real, {"a.json": {"run": 1}, "b.json": {}})
+    (tmp_path / "L").symlink_to(real)
+    write_results(tmp_path / "L", {"a.json": {"run": 2}})
+    assert (tmp_path / "L").is_symlink() and sorted(p.name for p in real.iterdir()) == [".sysid-results", "a.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["L", "real"]

@@ -203,5 +203,21 @@ def test_a_text_column_the_schema_does_not_map_is_not_read(tmp_path):
     lg = read_log(path, schema=tmp_path / "s.toml", options=ReadOptions(min_segment_s=0))
     r = lg.report
     assert (r.kept, r.corrupt) == (2000, 0) and "status" not in lg.segments[0].signals
-    assert any("'status' hold text" in w for w in r.warnings)
+    assert any("'status' (from line 2) hold text" in w for w in r.warnings)
     np.testing.assert_allclose(lg.segments[0].signals["note"], 7.0)  # a numeric extra column is still kept
+
+
+def test_an_extra_column_with_text_late_or_at_a_chunk_edge_is_set_aside(tmp_path, monkeypatch):
+    """Text only after 300 numeric rows, and a header that ends a parsing chunk: the column is set
+    aside wherever its first text is (a sniff of the first rows made 4,700 rows corrupt)."""
+    from sysid.io import parse
+
+    path = write_foreign(tmp_path / "log.csv", np.arange(0, 2000.0))
+    lines = path.read_text().splitlines()
+    lines = [lines[0] + ",status"] + [ln + (",1" if k < 300 else ",OK") for k, ln in enumerate(lines[1:])]
+    path.write_text("\n".join(lines) + "\n")
+    (tmp_path / "s.toml").write_text(SCHEMA)
+    for chunk in (len(lines[0]) + 1, 1 << 20):
+        monkeypatch.setattr(parse, "_CHUNK", chunk)
+        r = read_log(path, schema=tmp_path / "s.toml", options=ReadOptions(min_segment_s=0)).report
+        assert (r.kept, r.corrupt) == (2000, 0) and any("'status' (from line 302)" in w for w in r.warnings), chunk

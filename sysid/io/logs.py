@@ -98,7 +98,7 @@ class _Break:
     alternative: int = 0
 
 
-def _counter_breaks(seq, *, t=None, Ts=None, same=None, confirm=10, far=1000):
+def _counter_breaks(seq, *, t=None, Ts=None, same=None, confirm=10, far=1000, long_run=500):
     """Counter restarts and gaps beyond half the counter range, in file order.
 
     A restart is a backward jump that the following rows confirm: the next ``confirm`` rows (all
@@ -137,22 +137,48 @@ def _counter_breaks(seq, *, t=None, Ts=None, same=None, confirm=10, far=1000):
         cand = np.union1d(cand, np.flatnonzero(off > 8))
         del off
 
+    signed = (fwd + half) % SEQ_MODULUS - half  # counter steps in [-half, half): a swap is -1
+
     def clock_agrees(a, b):
-        """Rows a..b: every time step is the counter's step (to half a period and 1 % drift)."""
+        """Rows a..b: every time step is the counter's (to half a period and 1 % drift; a swapped
+        pair carries its own time stamps, so it agrees)."""
         if b - a < 1:
             return False
         dt = np.diff(t[a : b + 1]) / Ts
-        return bool(np.all(np.abs(dt - fwd[a:b]) <= 0.5 + 0.01 * fwd[a:b]))
+        c = signed[a:b]
+        return bool(np.all(np.abs(dt - c) <= 0.5 + 0.01 * np.abs(c)))
+
+    def counts_on(i, w):
+        """The rows i..i+w count on from row i: close above it and mostly in steps of 1 to 3 (a
+        duplicate or a swapped pair among them does not break the run)."""
+        rel = signed_from(s[i : i + w + 1], s[i])
+        steps = signed[i : i + w]
+        return bool(np.all((rel >= -8) & (rel <= 3 * w + 8)) and np.sum((steps >= 1) & (steps <= 3)) >= w - 3)
+
+    def retransmitted(i, start):
+        """Rows from i on land on counters read since ``start`` (within half a range): (copies,
+        hits) over the run of them, up to ``long_run`` rows (a retransmission repeats content; a
+        reboot of an idle robot may repeat a few rows of zeros, but not a whole run)."""
+        lo = max(start, i - half)
+        recent = s[lo:i]
+        if len(recent) == 0:
+            return 0, 0
+        order = np.argsort(recent, kind="stable")
+        srt = recent[order]
+        q = s[i : min(n, i + long_run)]
+        pos = np.searchsorted(srt, q, side="right") - 1
+        hit = (pos >= 0) & (srt[np.maximum(pos, 0)] == q)
+        if same is None:
+            return 0, int(hit.sum())
+        copies = sum(same(lo + int(order[p]), i + j) for j, p in zip(np.flatnonzero(hit).tolist(), pos[hit].tolist()))
+        return copies, int(hit.sum())
 
     out = []
     start = 0
     for i in (cand + 1).tolist():
         w = min(confirm, n - 1 - i)  # rows after the jump that must count on
-        if w < 2:
+        if w < 2 or not counts_on(i, w):
             continue
-        steps = fwd[i : i + w]
-        if not np.all((steps >= 1) & (steps <= 3)):
-            continue  # the rows after it do not count on from the new value
         d = int(fwd[i - 1])
         backward = half <= d < SEQ_MODULUS - 8
         clock = t is not None and clock_agrees(i, i + w) and clock_agrees(max(0, i - 1 - w), i - 1)
@@ -163,26 +189,23 @@ def _counter_breaks(seq, *, t=None, Ts=None, same=None, confirm=10, far=1000):
             if k >= 0 and step >= half and abs(periods - step) <= max(2.0, 0.02 * abs(periods)):
                 out.append(_Break(i, step))  # a long gap the time stamps measure
                 continue
-            if not backward and d > 3 and periods < -8:
-                out.append(_Break(i, None))  # the clock restarted, and the counter jumped on
+            if d < half and d > 3 and abs(periods - d) > 2 + 0.02 * d:
+                out.append(_Break(i, None))  # the counter jumped on but the clock did not follow: reset
                 start = i
                 continue
             late = d - SEQ_MODULUS  # a block of late packets carries the time stamps of its counters
             if backward and abs(periods - late) > 2 + 0.02 * abs(late):
+                copies, hits = retransmitted(i, start)
+                if hits and copies >= 0.9 * hits:
+                    continue  # a retransmitted block, stamped with its old times
                 out.append(_Break(i, None))  # both went back, by different amounts: a reboot
                 start = i
                 continue
         if not backward:
             continue
         back = SEQ_MODULUS - d
-        recent = s[max(start, i - half) : i]  # counters of the current wrap cycle
-        hits, copies = 0, 0
-        for j in range(i, i + w + 1):
-            seen = np.flatnonzero(recent == s[j])
-            if len(seen):
-                hits += 1
-                copies += same is not None and same(max(start, i - half) + int(seen[-1]), j)
-        if copies > w // 2:
+        copies, hits = retransmitted(i, start)
+        if hits and copies >= 0.9 * hits:
             continue  # a retransmitted block: duplicates of packets already read
         collides = hits - copies > w // 2
         time_on = t is not None and t[i] > t[i - 1]
@@ -190,6 +213,11 @@ def _counter_breaks(seq, *, t=None, Ts=None, same=None, confirm=10, far=1000):
             out.append(_Break(i, None, ambiguous=t is None, alternative=d - 1))
             start = i
     return out
+
+
+def signed_from(x, ref):
+    """Counters ``x`` as steps from ``ref`` in [-8, 65528) (a little back, or forward)."""
+    return (np.asarray(x, dtype=np.int64) - int(ref) + 8) % SEQ_MODULUS - 8
 
 
 def _break_warnings(breaks, seq, lines):
@@ -250,13 +278,15 @@ def _lone_counters(seq, *, t=None, far=8, run=3):
         return ok and b - a <= skip <= b - a + 2 and t[a] < t[i] < t[b]
 
     def lone_end(i, a, b):
-        """The first (last) row i against the next (previous) two, a and b, which count on."""
+        """Row i at an end of the log, against the pair a, b (the next two sound rows, b one
+        further from the end than a), which count on: far from them, and with a time column a
+        time stamp that continues the pair's by |i - a| periods."""
         if dist(s[i] - s[a]) <= far or (s[b] - s[a]) % SEQ_MODULUS != (1 if b > a else SEQ_MODULUS - 1):
             return False
         if t is None:
             return True
-        step = t[b] - t[a]  # one period, signed: the row's time stamp must continue the pair's
-        return abs(t[i] - t[a] - (t[a] - t[b])) <= abs(step) * 0.5 + 1e-12
+        step = t[b] - t[a]  # one period, signed
+        return abs(t[i] - t[a] + abs(i - a) * step) <= abs(step) * 0.5 + 1e-12
 
     # first pass vectorised (a log has millions of rows), then each suspect on its own
     jump = np.diff(s)
@@ -275,9 +305,19 @@ def _lone_counters(seq, *, t=None, far=8, run=3):
             b += 1
         if a >= 0 and b < n and a not in marked and b not in marked and lone(i, a, b):
             out[i] = True
-    if n >= 4:
-        out[0] = lone_end(0, 1, 2)
-        out[-1] = lone_end(n - 1, n - 2, n - 3)
+    def scattered(a, b):
+        """Rows a..b-1 do not count on among themselves (corrupted counters are not a session)."""
+        steps = (s[a + 1 : b] - s[a : b - 1]) % SEQ_MODULUS
+        return not np.any((steps >= 1) & (steps <= 3))
+
+    for p in range(1, min(run, n - 3) + 1):  # up to ``run`` corrupted counters at the start ...
+        if scattered(0, p) and all(lone_end(i, p, p + 1) for i in range(p)):
+            out[:p] = True
+            break
+    for p in range(1, min(run, n - 3) + 1):  # ... and at the end
+        if scattered(n - p, n) and all(lone_end(n - 1 - i, n - 1 - p, n - 2 - p) for i in range(p)):
+            out[n - p:] = True
+            break
     return out
 
 
@@ -452,7 +492,8 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
     kept = len(idx)
     cols = [table.columns.index(c) for c in signal_cols]
     names = list(transforms)
-    extra = [c for c in table.columns if c not in signal_cols and c not in names and c not in ("seq",)]
+    skipped = {c for c, _ in table.skipped_columns}
+    extra = [c for c in table.columns if c not in signal_cols and c not in names and c != "seq" and c not in skipped]
     extra_idx = [table.columns.index(c) for c in extra]
     for c in sorted(set(cols + extra_idx)):  # in place: the table's columns in sample order (a log has millions of rows)
         values[:kept, c] = values[idx, c]
@@ -582,7 +623,7 @@ def _time_per_period(counters, t):
 
 
 def _read_canonical(path, options):
-    table = parse_csv(path, required=("seq",) + CANONICAL_SIGNALS)
+    table = parse_csv(path, required=("seq",) + CANONICAL_SIGNALS, numeric=("t",), skip_text_columns=True)
     meta = dict(table.metadata)
     experiment = meta.get("experiment")
     if experiment is None:
@@ -611,7 +652,7 @@ def _read_canonical(path, options):
             corrupt.append(CorruptLine(int(table.line_numbers[keep[i]]), f"seq {int(counters[i])} {why}: a corrupted counter"))
         keep, counters = keep[~lone], counters[~lone]
     del lone
-    warnings = []
+    warnings = _skipped_warnings(table)
     sampling = {}
     t = table.column("t")[keep] if has_t else None
     per = _time_per_period(counters, t) if has_t else None  # seconds per counter step
@@ -666,11 +707,19 @@ def _read_canonical(path, options):
     )
 
 
+def _skipped_warnings(table):
+    """The warning for extra columns set aside because they hold text or gaps."""
+    if not table.skipped_columns:
+        return []
+    cols = ", ".join(f"{c!r} (from line {line})" for c, line in table.skipped_columns)
+    return [f"column(s) {cols} hold text or empty fields and are not read (an extra column, not a signal "
+            "the models need)"]
+
+
 def _read_foreign(path, schema, options):
     table = parse_csv(path, required=schema.required_columns(), skip_text_columns=True)
     corrupt = list(table.corrupt)
-    warnings = [f"column(s) {', '.join(repr(c) for c in table.skipped_columns)} hold text and are not read "
-                "(the schema does not map them)"] if table.skipped_columns else []
+    warnings = _skipped_warnings(table)
     lone = np.zeros(len(table.line_numbers), dtype=bool)
     if schema.time_column:
         t = table.column(schema.time_column) * schema.time_scale
@@ -766,6 +815,23 @@ def _refuse_repeats(paths):
             digests[d] = p
 
 
+def _refuse_same_samples(logs):
+    """Two files that hold the same samples (one with CRLF line breaks, or another trailing line)
+    are one log read twice."""
+    seen = {}
+    for lg in logs:
+        h = hashlib.blake2b(digest_size=16)
+        for seg in lg.segments:
+            h.update(np.int64(seg.index).tobytes())
+            for name in sorted(seg.signals):
+                h.update(name.encode())
+                h.update(np.ascontiguousarray(seg.signals[name]).tobytes())
+        d = h.digest()
+        if d in seen:
+            raise InputError(f"{lg.path}: holds the same samples as {seen[d]}; each log may be read once")
+        seen[d] = lg.path
+
+
 def read_logs(paths, *, schema=None, options=None):
     """Read several logs into one :class:`~sysid.data.Dataset`.
 
@@ -790,4 +856,5 @@ def read_logs(paths, *, schema=None, options=None):
     if isinstance(schema, (str, Path)):
         schema = load_schema(schema)
     logs = tuple(read_log(p, schema=schema, options=options) for p in paths)
+    _refuse_same_samples(logs)
     return Dataset(logs=logs, Ts=options.Ts, report=IngestReport(tuple(lg.report for lg in logs)))

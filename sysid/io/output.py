@@ -91,7 +91,7 @@ def check_out_dir(out_dir, *, mode="replace"):
         ``out_dir`` is a file; or, with ``mode="replace"``, a non-empty folder that is not a
         sysid result folder (no ``.sysid-results`` marker); or its parent cannot be written.
     """
-    out_dir = Path(out_dir)
+    out_dir = _target(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"--out {out_dir}: is a file, expected a folder for the results")
     if mode == "replace" and out_dir.is_dir():
@@ -115,6 +115,13 @@ def check_out_dir(out_dir, *, mode="replace"):
         raise InputError(f"--out {out_dir}: cannot write in {target} ({exc.strerror})") from None
 
 
+def _target(out_dir):
+    """The folder ``--out`` names; a symbolic link to a folder stands for the folder itself (it is
+    the folder that is replaced; the link stays)."""
+    out_dir = Path(out_dir)
+    return out_dir.resolve() if out_dir.is_symlink() else out_dir
+
+
 def _not_results(folder):
     """Files in ``folder`` that an earlier run did not write (every file, if it has no marker)."""
     listed = set()
@@ -124,8 +131,16 @@ def _not_results(folder):
             listed = set(json.loads(marker.read_text(encoding="utf-8"))["files"]) | {MARKER}
         except (ValueError, KeyError, TypeError, OSError):
             listed = set()
-    found = sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if not p.is_dir())
-    return [f for f in found if f not in listed]
+    parents = {Path(f).parent.as_posix() for f in listed} | {"."}
+    found = []
+    for p in sorted(folder.rglob("*")):
+        rel = p.relative_to(folder).as_posix()
+        if p.is_symlink() or not p.is_dir():
+            if rel not in listed or p.is_symlink():
+                found.append(rel)
+        elif not any(q == rel or q.startswith(rel + "/") for q in parents):
+            found.append(rel + "/")  # a folder the earlier run did not make
+    return found
 
 
 @contextmanager
@@ -208,7 +223,7 @@ def write_results(out_dir, files, *, mode="replace"):
     from ..errors import check_choice
 
     check_choice("mode", mode, MODES)
-    out_dir = Path(out_dir)
+    out_dir = _target(out_dir)
     check_out_dir(out_dir, mode=mode)
     payload = _serialise(files)
     parent = out_dir.absolute().parent

@@ -74,8 +74,9 @@ class ParsedTable:
         Skipped data lines.
     n_data_lines : int
         Number of lines after the header (rows plus corrupt).
-    skipped_columns : tuple of str
-        Columns not read because they hold text (``skip_text_columns=True``).
+    skipped_columns : tuple of (str, int)
+        Columns set aside because they hold text or gaps (``skip_text_columns=True``), each with
+        the first line where it does.
     """
 
     path: str
@@ -196,8 +197,8 @@ def _lines_of(block, *, sep, encoding, errors):
     lines = text.split(sep)
     if text.endswith(sep):
         lines.pop()  # the break ends the last line; it does not start another one
-    if sep == "\n" and "\r" in text:
-        lines = [ln[:-1] if ln.endswith("\r") else ln for ln in lines]
+    if sep == "\n" and "\r" in text:  # \r\n, also \r\r\n (a CRLF file converted twice)
+        lines = [ln.rstrip("\r") for ln in lines]
     return lines
 
 
@@ -219,7 +220,7 @@ def _unquote(line):
     return ",".join(f.strip().replace(",", ";") for f in fields)
 
 
-def _to_numbers(text, nrows, ncol):
+def _to_numbers(text, nrows, ncol, required=None):
     """Parse pre-screened lines (digits, signs, dots, exponents; right field count) in one C pass.
 
     ``text`` holds ``nrows`` lines joined by ``\n``.  Returns the (nrows, ncol) values and the
@@ -230,8 +231,9 @@ def _to_numbers(text, nrows, ncol):
     if len(frame) != nrows:  # defensive: never silently lose a line
         raise RuntimeError(f"CSV engine returned {len(frame)} rows for {nrows} lines")
     values = np.column_stack([pd.to_numeric(frame[c], errors="coerce").to_numpy(dtype=float) for c in frame.columns])
-    unparsable = np.isnan(values).any(axis=1)
-    infinite = np.isinf(values).any(axis=1) & ~unparsable
+    checked = values if required is None else values[:, required]  # only these make a row corrupt
+    unparsable = np.isnan(checked).any(axis=1)
+    infinite = np.isinf(checked).any(axis=1) & ~unparsable
     return values, unparsable, infinite
 
 
@@ -274,55 +276,69 @@ def _dirty_lines(text):
 
 
 class _Rows:
-    """Numeric rows collected chunk by chunk into one preallocated array (a log has millions)."""
+    """Numeric rows collected chunk by chunk into one preallocated array (a log has millions).
 
-    def __init__(self, capacity, ncol, use=None):
-        self.use = None if use is None or list(use) == list(range(ncol)) else list(use)  # columns read
-        nuse = ncol if self.use is None else len(self.use)
-        self.values = np.empty((nuse, max(capacity, 1)))  # column after column: each column contiguous
+    ``required``: a mask of the columns every row must hold a number in.  With ``lenient``, a
+    column that is not required and holds anything else somewhere (a status word, a quoted text,
+    an empty field) does not make its rows corrupt: the column is set aside (``text_columns``:
+    index -> first line number) and not read.
+    """
+
+    def __init__(self, capacity, ncol, required, lenient):
+        self.values = np.empty((ncol, max(capacity, 1)))  # column after column: each column contiguous
         self.lines = np.empty(max(capacity, 1), dtype=np.int32)
         self.n = 0
         self.ncol = ncol
+        self.required = np.asarray(required, dtype=bool)
+        self.lenient = lenient and not self.required.all()
+        self.text_columns = {}
         self.corrupt = []
 
-    def _project(self, line):
-        """The read columns of one line (the others may hold anything, even quoted commas)."""
+    def _split(self, line, lineno):
+        """A suspect line with lenient extra columns: (reason, the line with every extra field
+        that is not a number emptied and its column noted)."""
         try:
             fields = _fields(line)
         except csv.Error:
             return "unbalanced quotes", line
         if len(fields) != self.ncol:
             return f"wrong field count: expected {self.ncol}, got {len(fields)}", line
-        return None, ",".join(fields[j].strip().replace(",", ";") for j in self.use)
+        reason, _ = _screen(",".join(f for f, r in zip(fields, self.required) if r))
+        if reason is not None:
+            return reason, line
+        out = []
+        for j, (f, r) in enumerate(zip(fields, self.required)):
+            f = f.strip()
+            if not r and not _NUMBER.match(f):
+                self.text_columns.setdefault(j, lineno)
+                f = ""
+            out.append(f)
+        return None, ",".join(out)
 
     def add(self, lines, first_lineno):
         """Screen and parse the data lines ``lines`` (the first is line ``first_lineno``)."""
         ncol = self.ncol
-        width = ncol if self.use is None else len(self.use)
         text = "\n".join(lines)
         linenos = np.arange(first_lineno, first_lineno + len(lines))
-        if self.use is None:
-            # the common case: find the few suspect lines at C speed, screen only those
-            suspects = [i for i, ln in enumerate(lines) if ln.count(",") != ncol - 1 or not ln]
-            if text.count("\n") != len(lines) - 1:  # a stray LF inside a line of a CR file
-                suspects += [i for i, ln in enumerate(lines) if "\n" in ln]
-            if not _CLEAN_BLOCK.fullmatch(text):
-                suspects += _dirty_lines(text)
-        else:
-            suspects = range(len(lines))  # columns to pick from every line
+        # find the few suspect lines at C speed, screen only those
+        suspects = [i for i, ln in enumerate(lines) if ln.count(",") != ncol - 1 or not ln]
+        if text.count("\n") != len(lines) - 1:  # a stray LF inside a line of a CR file
+            suspects += [i for i, ln in enumerate(lines) if "\n" in ln]
+        if not _CLEAN_BLOCK.fullmatch(text):
+            suspects += _dirty_lines(text)
         if not suspects:
             good, rows = linenos, text
         else:
             drop = np.zeros(len(lines), dtype=bool)
             lines = list(lines)
             for i in sorted(set(suspects)):
-                line, reason = lines[i], None
-                if self.use is not None and line.strip():
-                    reason, line = self._project(line)
-                if reason is None:
+                line = lines[i]
+                if self.lenient and line.strip() and not line.lstrip().startswith("#"):
+                    reason, line = self._split(line, int(linenos[i]))
+                else:
                     reason, line = _screen(line)
-                if reason is None and line.count(",") != width - 1:
-                    reason = f"wrong field count: expected {ncol}, got {line.count(',') + 1}"
+                    if reason is None and line.count(",") != ncol - 1:
+                        reason = f"wrong field count: expected {ncol}, got {line.count(',') + 1}"
                 if reason is None:
                     lines[i] = line
                 else:
@@ -332,10 +348,10 @@ class _Rows:
                 return
             good = linenos[~drop]
             rows = "\n".join(itertools.compress(lines, (~drop).tolist()))
-            ncol = width
-        values, unparsable, infinite = _to_numbers(rows, len(good), ncol)
-        if self.use is not None and ncol == self.ncol:
-            values = values[:, self.use]
+        values, unparsable, infinite = _to_numbers(rows, len(good), ncol, self.required if self.lenient else None)
+        if self.lenient:  # an empty or unparsable extra field sets its column aside, not its row
+            for j in np.flatnonzero(~self.required & np.isnan(values).any(axis=0)).tolist():
+                self.text_columns.setdefault(j, int(good[np.argmax(np.isnan(values[:, j]))]))
         if unparsable.any() or infinite.any():
             self.corrupt += [CorruptLine(int(n), "unparsable number") for n in good[unparsable]]
             self.corrupt += [CorruptLine(int(n), "not finite (a number beyond the floating-point range)")
@@ -348,7 +364,7 @@ class _Rows:
         self.n += k
 
 
-def parse_csv(path, *, required=(), skip_text_columns=False):
+def parse_csv(path, *, required=(), numeric=(), skip_text_columns=False):
     """Parse a comma-separated log with optional ``# key: value`` metadata.
 
     The file is decoded and parsed in chunks of about 1 MiB, so that a log of millions of rows
@@ -364,10 +380,13 @@ def parse_csv(path, *, required=(), skip_text_columns=False):
         The file.
     required : sequence of str
         Columns that must be in the header.
+    numeric : sequence of str
+        Optional columns that, when present, must hold a number in every row (as the required).
     skip_text_columns : bool
-        A column that is not required and holds text in the first data lines (a status word, a
-        comment, a quoted field with a comma) is not read (listed in ``skipped_columns``), rather
-        than making every row corrupt.  Default: every column must be numeric.
+        A column that is not required and holds anything but numbers somewhere (a status word, a
+        quoted text with a comma, empty fields) is set aside (listed in ``skipped_columns``; its
+        values are not to be used) rather than making its rows corrupt.  Default: every column
+        must be numeric.
 
     Returns
     -------
@@ -382,7 +401,7 @@ def parse_csv(path, *, required=(), skip_text_columns=False):
     path = Path(path)
     try:
         with open(path, "rb") as fh:
-            return _parse(path, fh, required, skip_text_columns)
+            return _parse(path, fh, required, numeric, skip_text_columns)
     except FileNotFoundError:
         raise LogFormatError(path, "no such file") from None
     except IsADirectoryError:
@@ -391,13 +410,12 @@ def parse_csv(path, *, required=(), skip_text_columns=False):
         raise LogFormatError(path, f"cannot be read ({exc.strerror})") from None
 
 
-def _parse(path, fh, required, skip_text_columns):
+def _parse(path, fh, required, numeric, skip_text_columns):
     scan = _scan(path, fh)
     fh.seek(0)
     sep = scan.sep.decode()
     metadata, meta_line = {}, {}
     columns = None
-    skipped = ()
     lineno = 0
     rows = None
     for block in _blocks(fh, scan.end, scan.sep):
@@ -422,11 +440,8 @@ def _parse(path, fh, required, skip_text_columns):
                     continue
                 columns = _header(path, line, lineno, required)
                 header_line = lineno
-                use = _numeric_columns(columns, required, lines[j + 1 :]) if skip_text_columns else None
-                rows = _Rows(scan.breaks + 1 - (lineno - 1), len(columns), use)  # the lines after the header, at most
-                if use is not None:
-                    skipped = tuple(c for k, c in enumerate(columns) if k not in use)
-                    columns = tuple(columns[k] for k in use)
+                rows = _Rows(scan.breaks + 1 - (lineno - 1), len(columns),  # the lines after the header, at most
+                             [c in required or c in numeric for c in columns], skip_text_columns)
                 lines = lines[j + 1 :]
                 break
             if columns is None:
@@ -457,23 +472,8 @@ def _parse(path, fh, required, skip_text_columns):
         line_numbers=numbers,
         corrupt=tuple(sorted(rows.corrupt, key=lambda c: c.line)),
         n_data_lines=lineno - header_line,
-        skipped_columns=skipped,
+        skipped_columns=tuple((columns[j], line) for j, line in sorted(rows.text_columns.items())),
     )
-
-
-def _numeric_columns(columns, required, first_lines, sniff=200):
-    """Indices of the columns to read: the required ones, and the others whose fields in the
-    first ``sniff`` data lines are all numbers (empty fields aside)."""
-    text = set()
-    for line in first_lines[:sniff]:
-        try:
-            fields = _fields(line)
-        except csv.Error:
-            continue
-        if len(fields) != len(columns):
-            continue  # a corrupt line says nothing about the columns
-        text.update(j for j, f in enumerate(fields) if f.strip() and not _NUMBER.match(f.strip()))
-    return [j for j, c in enumerate(columns) if c in required or j not in text]
 
 
 def _same_value(a, b):
@@ -488,6 +488,9 @@ def _same_value(a, b):
 
 def _header(path, line, lineno, required):
     """The column names of the header line, checked."""
+    odd = next((ch for ch in line if not ch.isprintable() and ch != "\t"), None)
+    if odd is not None:
+        raise LogFormatError(path, f"the header row holds the character {odd!r}; expected column names", line=lineno)
     columns = tuple(c.strip() for c in _fields(line))
     for j, c in enumerate(columns, start=1):
         if not c or _NUMBER.match(c) or not c.isprintable():
