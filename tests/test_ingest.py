@@ -710,3 +710,21 @@ def test_the_same_samples_in_another_file_are_refused_and_crcrlf_is_a_line_break
 def test_a_header_with_a_break_character_is_an_error(tmp_path):
     with pytest.raises(LogFormatError, match=r"header row holds the character '\\x0b'"):
         read_log(make_log(tmp_path / "h.csv", [row(k, k) for k in range(30)], header=HEADER + "\v"), options=OPT)
+
+
+def test_a_run_of_blank_lines_is_one_entry_of_the_report(tmp_path):
+    """1.6 million blank lines took 45 s, 2 GB and a 128 MB ingest.json listing each; a run of
+    consecutive lines skipped for the same reason is one entry with its first and last line."""
+    from sysid.io.report import FileReport
+
+    lines = [row(k, k) for k in range(300)]
+    lines[100:100] = [""] * 50000
+    lines[50] = "x"
+    r = read_log(make_log(tmp_path / "b.csv", lines), options=OPT).report
+    assert [(c.line, c.last, c.reason) for c in r.corrupt_lines][:2] == [
+        (54, None, "unparsable number (character 'x')"), (104, 50103, "empty line")]
+    assert r.corrupt == 50001 and r.rows == r.kept + r.corrupt
+    d = r.to_dict()
+    assert d["corrupt_lines"][1] == {"line": 104, "reason": "empty line", "through": 50103}
+    assert FileReport.from_dict(d).corrupt == 50001
+    check_accounting(r)

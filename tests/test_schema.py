@@ -162,7 +162,7 @@ def test_a_corrupt_row_at_a_fixed_rate_is_a_missing_sample(tmp_path):
     assert r.missing_samples == 1 and len(r.segments) == 2 and [c.line for c in r.corrupt_lines] == [702]
     assert r.segments[1].t_start == pytest.approx(0.701)  # its true time, not 0.700
     assert r.kept == 1000 and r.outside_window == 999  # rows 500..1500 minus the corrupt one
-    assert r.rows == r.kept + r.outside_window + len(r.corrupt_lines)
+    assert r.rows == r.kept + r.outside_window + r.corrupt
 
 
 def test_a_schema_that_is_a_folder_or_not_utf8_is_a_schema_error(tmp_path):

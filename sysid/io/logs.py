@@ -38,7 +38,7 @@ import numpy as np
 from ..data import Dataset, LogData, Segment
 from ..errors import InputError, LogFormatError, OptionError, check_choice
 from ..signals import CANONICAL_SIGNALS, DEFAULT_UNITS, EXPERIMENTS, TS_RANGE, derive
-from .parse import CorruptLine, parse_csv
+from .parse import CorruptLine, merge_runs, parse_csv
 from .report import FileReport, IngestReport, SegmentInfo
 from .resample import plan_rate, to_target_rate
 from .schema import load_schema
@@ -561,7 +561,7 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
         duplicates=dup,
         conflict_lines=tuple(conflicts),
         reordered=reordered,
-        corrupt_lines=tuple(sorted(corrupt, key=lambda c: c.line)),
+        corrupt_lines=merge_runs(corrupt),
         counter_restarts=restart_lines,
         ambiguous_jumps=ambiguous_lines,
         outside_window=lines_outside,

@@ -20,7 +20,7 @@ import pandas as pd
 
 from ..errors import LogFormatError
 
-__all__ = ["CorruptLine", "ParsedTable", "parse_csv"]
+__all__ = ["CorruptLine", "ParsedTable", "parse_csv", "merge_runs"]
 
 _NUMBER = re.compile(r"^[+\-]?(\d+\.?\d*|\.\d+)([eE][+\-]?\d+)?$")  # a field that is a number, not a name
 _META = re.compile(r"^#\s*([^:]+?)\s*:\s*(.*?)\s*$")
@@ -34,21 +34,44 @@ _CHUNK = 1 << 20  # bytes decoded and parsed at a time
 
 @dataclass(frozen=True)
 class CorruptLine:
-    """A data line that was skipped.
+    """A data line that was skipped, or a run of consecutive lines skipped for the same reason.
 
     Attributes
     ----------
     line : int
-        1-based line number in the file.
+        1-based line number in the file (the first of the run).
     reason : str
         Why it was skipped.
+    last : int, optional
+        The run's last line (a million blank lines are one entry, not a million).
     """
 
     line: int
     reason: str
+    last: int | None = None
+
+    @property
+    def count(self):
+        """Lines in the entry."""
+        return 1 if self.last is None else self.last - self.line + 1
 
     def to_dict(self):
-        return {"line": self.line, "reason": self.reason}
+        d = {"line": self.line, "reason": self.reason}
+        if self.last is not None:
+            d["through"] = self.last
+        return d
+
+
+def merge_runs(corrupt):
+    """``corrupt`` sorted by line, consecutive lines with the same reason as one entry."""
+    out = []
+    for c in sorted(corrupt, key=lambda c: c.line):
+        prev = out[-1] if out else None
+        if prev is not None and prev.reason == c.reason and c.line == (prev.last or prev.line) + 1:
+            out[-1] = CorruptLine(prev.line, prev.reason, c.last or c.line)
+        else:
+            out.append(c)
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -294,6 +317,14 @@ class _Rows:
         self.text_columns = {}
         self.corrupt = []
 
+    def _skip(self, lineno, reason):
+        """Record a corrupt line, extending the last entry when it continues its run."""
+        prev = self.corrupt[-1] if self.corrupt else None
+        if prev is not None and prev.reason == reason and lineno == (prev.last or prev.line) + 1:
+            self.corrupt[-1] = CorruptLine(prev.line, reason, lineno)
+        else:
+            self.corrupt.append(CorruptLine(lineno, reason))
+
     def _split(self, line, lineno):
         """A suspect line with lenient extra columns: (reason, the line with every extra field
         that is not a number emptied and its column noted)."""
@@ -343,7 +374,7 @@ class _Rows:
                     lines[i] = line
                 else:
                     drop[i] = True
-                    self.corrupt.append(CorruptLine(int(linenos[i]), reason))
+                    self._skip(int(linenos[i]), reason)
             if drop.all():
                 return
             good = linenos[~drop]
@@ -455,7 +486,8 @@ def _parse(path, fh, required, numeric, skip_text_columns):
         if rows.corrupt:
             first = min(rows.corrupt, key=lambda c: c.line)
             raise LogFormatError(
-                path, f"every data row is corrupt ({len(rows.corrupt)} lines; first: line {first.line}, {first.reason})"
+                path, f"every data row is corrupt ({sum(c.count for c in rows.corrupt)} lines; first: line "
+                      f"{first.line}, {first.reason})"
             )
         raise LogFormatError(path, "no data rows after the header", line=header_line)
     values, numbers = rows.values[:, : rows.n], rows.lines[: rows.n]
@@ -470,7 +502,7 @@ def _parse(path, fh, required, numeric, skip_text_columns):
         header_line=header_line,
         values=values,
         line_numbers=numbers,
-        corrupt=tuple(sorted(rows.corrupt, key=lambda c: c.line)),
+        corrupt=merge_runs(rows.corrupt),
         n_data_lines=lineno - header_line,
         skipped_columns=tuple((columns[j], line) for j, line in sorted(rows.text_columns.items())),
     )

@@ -86,7 +86,7 @@ class FileReport:
 
     @property
     def corrupt(self):
-        return len(self.corrupt_lines)
+        return sum(c.count for c in self.corrupt_lines)
 
     @property
     def used_samples(self):
@@ -140,7 +140,7 @@ class FileReport:
             duplicates=d["duplicates"],
             conflict_lines=tuple(d["conflict_lines"]),
             reordered=d["reordered"],
-            corrupt_lines=tuple(CorruptLine(c["line"], c["reason"]) for c in d["corrupt_lines"]),
+            corrupt_lines=tuple(CorruptLine(c["line"], c["reason"], c.get("through")) for c in d["corrupt_lines"]),
             outside_window=d["outside_window"],
             filled_samples=d["filled_samples"],
             segments=tuple(
@@ -195,8 +195,11 @@ class IngestReport:
         for f in self.files:
             notes = []
             if f.corrupt_lines:
-                shown = ", ".join(f"line {c.line}: {c.reason}" for c in f.corrupt_lines[:5])
-                more = f" (+{f.corrupt - 5} more in ingest.json)" if f.corrupt > 5 else ""
+                head = f.corrupt_lines[:5]
+                shown = ", ".join(f"line {c.line}: {c.reason}" if c.last is None else
+                                  f"lines {c.line}-{c.last}: {c.reason}" for c in head)
+                rest = f.corrupt - sum(c.count for c in head)
+                more = f" (+{rest} more in ingest.json)" if rest else ""
                 notes.append(f"corrupt lines skipped: {shown}{more}")
             if f.conflict_lines:
                 shown = ", ".join(str(x) for x in f.conflict_lines[:5])
