@@ -3,7 +3,8 @@
 The pipeline, one subpackage or module per stage::
 
     io (logs, schemas, ingest report) -> data (IOData, Dataset) -> models -> estimate -> validate
-    -> identify (the workbench's identification stage) ...
+    -> identify (the workbench's identification stage; its models: model_table; models.json:
+    io.models_json) -> weights (the uncertainty stage) -> design
 
 See ``docs/architecture.md``.
 
@@ -49,8 +50,14 @@ _EXPORTS = {
     "select_order": ".validate",
     "identify": ".identify",
     "IdentifyOptions": ".identify",
-    "load_models": ".identify",
-    "load_models_from_identification": ".identify",
+    "validate_models": ".identify",
+    "load_models": ".io.models_json",
+    "load_models_from_identification": ".io.models_json",
+    "load_signal_levels": ".io.models_json",
+    "model_weights": ".weights",
+    "UncertaintyOptions": ".weights",
+    "design_cascade": ".design",
+    "CascadeOptions": ".design",
     "InputError": ".errors",
     "LogFormatError": ".errors",
     "SchemaError": ".errors",
@@ -64,10 +71,13 @@ if TYPE_CHECKING:  # what static tools see: the eager imports
     from .data import Dataset, IOData, LogData, Segment
     from .errors import DataError, InputError, LogFormatError, OptionError, SchemaError
     from .estimate import PEMOptions, PEMResult, PolySpec, ProcessResult, armax, arx, bj, oe, pem, process_model
-    from .identify import IdentifyOptions, identify, load_models, load_models_from_identification
+    from .design import CascadeOptions, design_cascade
+    from .identify import IdentifyOptions, identify, validate_models
     from .io import IngestReport, ReadOptions, load_schema, read_log, read_logs
+    from .io.models_json import load_models, load_models_from_identification, load_signal_levels
     from .models import PolynomialModel, ProcessModel
     from .validate import compare, resid, select_order
+    from .weights import UncertaintyOptions, model_weights
 del TYPE_CHECKING
 
 

@@ -7,16 +7,32 @@ Exit codes: 0 success, 1 failure of the computation itself, 2 bad input
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from .design import PRESETS, CascadeOptions, design_cascade
+from .design.cascade import nominal_closed_loop
 from .errors import InputError
+from .estimate.spec import FOCUS, INITIAL, OFFSETS
+from .identify import DETREND, IdentifyOptions, identify, validate_models
 from .io import ReadOptions, read_logs
+from .io.logs import FILL_METHODS
+from .io.models_json import load_models, load_models_from_identification, load_signal_levels
 from .io.output import MARKER, check_out_dir, write_results
+from .report import plot_uncertainty
+from .signals import EXPERIMENTS
+from .sim import ROBOTS, SAMPLE_FAULTS, ExperimentConfig, simulate
+from .sim.excitation import KINDS as EXCITATIONS
+from .sim.link import NO_FAULTS
+from .uncertainty import DOMAINS as WEIGHT_DOMAINS
+from .uncertainty import KINDS as WEIGHT_KINDS
+from .weights import UncertaintyOptions, model_weights
 
 __all__ = ["main", "identify_main"]
 
@@ -33,15 +49,16 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _add_ingest_args(p):
+    d = ReadOptions()
     p.add_argument("logs", nargs="+", help="log files (canonical CSV, or foreign with --schema)")
     p.add_argument("--schema", metavar="FILE", help="TOML schema mapping a foreign log onto the canonical signals")
-    p.add_argument("--Ts", type=_TS, default=0.005, help="target sampling interval in seconds (default 0.005)")
-    p.add_argument("--min-segment", type=_SECONDS, default=1.0, metavar="SECONDS",
-                   help="segments shorter than this are reported and not used (default 1.0)")
-    p.add_argument("--fill-gaps", choices=("none", "linear"), default="none",
-                   help="fill short gaps by linear interpolation (default: none, never interpolate)")
-    p.add_argument("--max-fill", type=int, default=2, metavar="N",
-                   help="largest gap, in missing samples, that --fill-gaps linear fills (default 2)")
+    p.add_argument("--Ts", type=_TS, default=d.Ts, help=f"target sampling interval in seconds (default {d.Ts:g})")
+    p.add_argument("--min-segment", type=_SECONDS, default=d.min_segment_s, metavar="SECONDS",
+                   help=f"segments shorter than this are reported and not used (default {d.min_segment_s})")
+    p.add_argument("--fill-gaps", choices=FILL_METHODS, default=d.fill_gaps,
+                   help=f"fill short gaps by linear interpolation (default: {d.fill_gaps}, never interpolate)")
+    p.add_argument("--max-fill", type=int, default=d.max_fill, metavar="N",
+                   help=f"largest gap, in missing samples, that --fill-gaps linear fills (default {d.max_fill})")
 
 
 def _ingest(args):
@@ -148,8 +165,6 @@ def _models_file(path):
 
 def _load_models(path):
     """The models and signal levels of a models.json; anything else is bad input (exit 2)."""
-    from .identify import load_models, load_signal_levels
-
     p = _models_file(path)
     try:
         return load_models(p), load_signal_levels(p)
@@ -167,17 +182,10 @@ def _cmd_inspect(args, out):
     if args.out:
         check_out_dir(args.out)
     dataset = _ingest(args)
-    print(dataset.report.table(), file=out)
+    print(dataset.report.summary(), file=out)
     if args.out:
         _write(args.out, {"ingest.json": dataset.report.to_dict()}, out)
     return 0
-
-
-def _pem_options(args):
-    from .estimate import PEMOptions
-
-    return PEMOptions(max_iter=args.max_iter, tol=args.tol, initial=args.initial, focus=args.focus,
-                      offsets=args.offsets, display=(lambda msg: print(f"  {msg}", file=sys.stderr)) if args.verbose else None)
 
 
 def _number(*, low, high, low_open=False):
@@ -213,40 +221,47 @@ def _delay(text):
     return v
 
 
-def _cmd_identify(args, out):
-    from .identify import IdentifyOptions, identify
+def _identify_options(args):
+    d = IdentifyOptions()
+    display = (lambda msg: print(f"  {msg}", file=sys.stderr)) if args.verbose else None
+    pem = replace(d.pem, max_iter=args.max_iter, tol=args.tol, initial=args.initial, focus=args.focus,
+                  offsets=args.offsets, display=display)
+    return replace(d, armax=tuple(args.armax), bj=tuple(args.bj), yaw_delay=args.yaw_delay,
+                   tilt_zero_at_one=args.tilt_zero_at_one, motor_delay=args.motor_delay, detrend=args.detrend,
+                   pem=pem)
 
+
+def _uncertainty_options(args):
+    return replace(UncertaintyOptions(), order=args.weight_order, domain=args.weight_domain, kind=args.uncertainty,
+                   confidence=args.confidence)
+
+
+def _figures(weights):
+    """The uncertainty plots, ``figures/uncertainty_<key>.png`` -> Figure."""
+    import matplotlib  # here, not at the top: matplotlib costs ~0.4 s and only the figures need it
+
+    matplotlib.use("Agg")  # the CLI writes files and opens no window; the library leaves the backend alone
+    return {f"figures/uncertainty_{key}.png": plot_uncertainty(w, title=f"{key}: {w.kind} uncertainty")
+            for key, w in weights.items()}
+
+
+def _cmd_identify(args, out):
     check_out_dir(args.out)
     dataset = _ingest(args)
-    print(dataset.report.table(), file=out)
+    print(dataset.report.summary(), file=out)
     _usable(dataset, args)
-    files = {"ingest.json": dataset.report.to_dict()}
-    options = IdentifyOptions(armax=tuple(args.armax), bj=tuple(args.bj), yaw_delay=args.yaw_delay,
-                              tilt_zero_at_one=not args.no_tilt_zero,
-                              motor_delay=args.motor_delay, detrend=args.detrend, pem=_pem_options(args))
-    ident = identify(dataset, options=options)
+    ident = identify(dataset, options=_identify_options(args))
     print("", file=out)
-    print(ident.table(), file=out)
-    for model, why in ident.skipped:
-        print(f"skipped {model}: {why}", file=out)
-    files["models.json"] = files["models.mat"] = ident.to_dict()
+    print(ident.summary(), file=out)
+    doc = ident.to_dict()
+    files = {"ingest.json": dataset.report.to_dict(), "models.json": doc, "models.mat": doc}
     if ident.fitted and not args.no_uncertainty:
-        from .identify import UncertaintyOptions, model_weights, weights_document
-        from .report import plot_uncertainty
-
-        uopts = UncertaintyOptions(order=args.weight_order, domain=args.weight_domain, kind=args.uncertainty,
-                                   confidence=args.confidence)
-        weights = model_weights(ident, dataset, options=uopts)
+        weights = model_weights(ident, dataset, options=_uncertainty_options(args))
         print("", file=out)
-        print("uncertainty weights:", file=out)
-        for key, (w, errs, n_refits) in weights.items():
-            print(f"  {key}: {w.describe()}", file=out)
-            fig = plot_uncertainty(w, errs, title=f"{key}: {w.kind} uncertainty")
-            files[f"figures/uncertainty_{key}.png"] = fig
-        files["uncertainty.json"] = weights_document(weights, uopts)
+        print(weights.summary(), file=out)
+        files.update(_figures(weights))
+        files["uncertainty.json"] = weights.to_dict()
     if not args.no_design:
-        from .identify import load_models_from_identification
-
         _design_into(load_models_from_identification(ident), ident.levels, args, files, out)
     _write(args.out, files, out)
     return 0
@@ -254,8 +269,6 @@ def _cmd_identify(args, out):
 
 def _design_into(models, levels, args, files, out):
     """Run the cascade design; a design that cannot be made is reported, not fatal for identify."""
-    from .design.cascade import design_cascade, nominal_closed_loop
-
     print("", file=out)
     if "tilt" not in models:
         print("design: skipped (no tilt model: the cascade needs balance logs)", file=out)
@@ -310,71 +323,73 @@ def _cmd_design(args, out):
 
 
 def _cmd_validate(args, out):
-    from .identify import validate_models
-
     if args.out:
         check_out_dir(args.out, mode="update")
     models, _ = _load_models(args.models)
     dataset = _ingest(args)
-    print(dataset.report.table(), file=out)
+    print(dataset.report.summary(), file=out)
     _usable(dataset, args, job="validate")
-    rows = validate_models(models, dataset)
+    validation = validate_models(models, dataset)
     print("", file=out)
-    print(f"{'model':<10} {'N':>7} {'fit 1-step %':>13} {'fit sim %':>10}  residuals", file=out)
-    for r in rows:
-        if "skipped" in r:
-            print(f"{r['model']:<10} skipped: {r['skipped']}", file=out)
-            continue
-        sim = "unstable" if r["fit_simulation"] is None else f"{r['fit_simulation']:.1f}"
-        print(f"{r['model']:<10} {r['N']:>7} {r['fit_1step']:>13.1f} {sim:>10}  {r['residuals']}", file=out)
+    print(validation.summary(), file=out)
     if args.out:
-        _write(args.out, {"validation.json": {"models": str(args.models), "rows": rows}}, out, mode="update")
+        _write(args.out, {"validation.json": {"models": str(args.models), **validation.to_dict()}}, out,
+               mode="update")
     return 0
 
 
+def _add_design_args(p):
+    preset = inspect.signature(design_cascade).parameters["preset"].default
+    u_limit = CascadeOptions().u_limit
+    p.add_argument("--preset", choices=PRESETS, default=preset,
+                   help=f"weights of the cascade design: derived from the models and logs, or the paper's "
+                        f"(default {preset})")
+    p.add_argument("--u-limit", type=_POSITIVE, default=u_limit, metavar="U",
+                   help=f"saturation of u1, u2 in the logs' units (default {u_limit:g}, PWM duty; e.g. the battery "
+                        "voltage for logs in volts)")
+
+
 def _add_fit_args(p):
-    p.add_argument("--armax", type=int, nargs=4, default=(7, 7, 7, 3), metavar=("NA", "NB", "NC", "NK"),
-                   help="orders of the tilt ARMAX u -> phi_dot (default 7 7 7 3)")
-    p.add_argument("--bj", type=int, nargs=5, default=(3, 3, 3, 7, 1), metavar=("NB", "NC", "ND", "NF", "NK"),
-                   help="orders of the wheel BJ phi_dot -> theta_dot (default 3 3 3 7 1)")
-    p.add_argument("--no-tilt-zero", action="store_true",
+    d, w = IdentifyOptions(), UncertaintyOptions()
+    p.add_argument("--armax", type=int, nargs=4, default=d.armax, metavar=("NA", "NB", "NC", "NK"),
+                   help=f"orders of the tilt ARMAX u -> phi_dot (default {' '.join(map(str, d.armax))})")
+    p.add_argument("--bj", type=int, nargs=5, default=d.bj, metavar=("NB", "NC", "ND", "NF", "NK"),
+                   help=f"orders of the wheel BJ phi_dot -> theta_dot (default {' '.join(map(str, d.bj))})")
+    p.add_argument("--no-tilt-zero", action="store_false", dest="tilt_zero_at_one", default=d.tilt_zero_at_one,
                    help="fit the tilt ARMAX without its known zero at z = 1 (default: the zero is held fixed)")
-    p.add_argument("--yaw-delay", type=_delay, default=0.0, metavar="SECONDS|estimate",
-                   help="input delay of the first-order yaw models (default 0; 'estimate' searches a grid)")
-    p.add_argument("--motor-delay", type=_delay, default="estimate", metavar="SECONDS|estimate",
-                   help="input delay of the u -> theta_dot motor model (default estimate: whole samples up to 50 ms)")
-    p.add_argument("--detrend", choices=("constant", "linear", "none"), default="none",
-                   help="removed from every segment's signals before fitting (default none: offsets are "
+    p.add_argument("--yaw-delay", type=_delay, default=d.yaw_delay, metavar="SECONDS|estimate",
+                   help=f"input delay of the first-order yaw models (default {d.yaw_delay:g}; 'estimate' searches "
+                        "a grid)")
+    p.add_argument("--motor-delay", type=_delay, default=d.motor_delay, metavar="SECONDS|estimate",
+                   help=f"input delay of the u -> theta_dot motor model (default {d.motor_delay}: whole samples up "
+                        "to 50 ms)")
+    p.add_argument("--detrend", choices=DETREND, default=d.detrend,
+                   help=f"removed from every segment's signals before fitting (default {d.detrend}: offsets are "
                         "estimated with the models, see --offsets; constant: the mean, as MATLAB's detrend)")
-    p.add_argument("--offsets", choices=("estimate", "none"), default="estimate",
-                   help="a constant offset per segment estimated jointly with every model (default estimate)")
-    p.add_argument("--max-iter", type=int, default=50, help="maximum PEM iterations (default 50)")
-    p.add_argument("--tol", type=float, default=None,
+    p.add_argument("--offsets", choices=OFFSETS, default=d.pem.offsets,
+                   help=f"a constant offset per segment estimated jointly with every model (default {d.pem.offsets})")
+    p.add_argument("--max-iter", type=int, default=d.pem.max_iter,
+                   help=f"maximum PEM iterations (default {d.pem.max_iter})")
+    p.add_argument("--tol", type=float, default=d.pem.tol,
                    help="relative loss decrease that stops the search (default: 0.01/N, the remaining "
                         "step below 0.1 standard deviations)")
-    p.add_argument("--initial", choices=("estimate", "zero"), default="estimate",
-                   help="initial conditions of every segment (default estimate)")
-    p.add_argument("--focus", choices=("prediction", "simulation"), default="prediction")
+    p.add_argument("--initial", choices=INITIAL, default=d.pem.initial,
+                   help=f"initial conditions of every segment (default {d.pem.initial})")
+    p.add_argument("--focus", choices=FOCUS, default=d.pem.focus, help=f"(default {d.pem.focus})")
     p.add_argument("--verbose", action="store_true", help="print the search progress on stderr")
     p.add_argument("--no-uncertainty", action="store_true", help="skip the uncertainty weights")
     p.add_argument("--no-design", action="store_true", help="skip the controller design")
-    p.add_argument("--preset", choices=("derived", "paper"), default="derived",
-                   help="weights of the cascade design: derived from the models and logs (default), or the paper's")
-    p.add_argument("--u-limit", type=_POSITIVE, default=50.0, metavar="U",
-                   help="saturation of u1, u2 in the logs' units (default 50, PWM duty; e.g. the battery "
-                        "voltage for logs in volts)")
-    p.add_argument("--uncertainty", choices=("multiplicative", "additive"), default="multiplicative",
-                   help="form of the uncertainty weights (default multiplicative)")
-    p.add_argument("--weight-order", type=int, choices=(1, 2, 3), default=2, help="order of the weights (default 2)")
-    p.add_argument("--weight-domain", choices=("continuous", "discrete"), default="continuous")
-    p.add_argument("--confidence", type=float, default=0.95,
-                   help="quantile of the sampled model errors the envelope keeps (default 0.95)")
+    _add_design_args(p)
+    p.add_argument("--uncertainty", choices=WEIGHT_KINDS, default=w.kind,
+                   help=f"form of the uncertainty weights (default {w.kind})")
+    p.add_argument("--weight-order", type=int, choices=(1, 2, 3), default=w.order,
+                   help=f"order of the weights (default {w.order})")
+    p.add_argument("--weight-domain", choices=WEIGHT_DOMAINS, default=w.domain, help=f"(default {w.domain})")
+    p.add_argument("--confidence", type=float, default=w.confidence,
+                   help=f"quantile of the sampled model errors the envelope keeps (default {w.confidence:g})")
 
 
 def _cmd_simulate(args, out):
-    from .sim import SAMPLE_FAULTS, ExperimentConfig, simulate
-    from .sim.link import NO_FAULTS
-
     check_out_dir(args.out, mode="update")
     config = ExperimentConfig(
         experiment=args.experiment, seconds=args.seconds, robot=args.robot, excitation=args.excitation,
@@ -392,6 +407,21 @@ def _cmd_simulate(args, out):
         file=out,
     )
     return 0
+
+
+def _add_simulate_args(p):
+    d = ExperimentConfig()
+    p.add_argument("--experiment", choices=EXPERIMENTS, default=d.experiment)
+    p.add_argument("--seconds", type=_POSITIVE, default=d.seconds)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--robot", choices=tuple(ROBOTS), default=d.robot)
+    p.add_argument("--faults", action="store_true", help="Bluetooth link faults as in the sample logs")
+    p.add_argument("--excitation", choices=EXCITATIONS, default=d.excitation)
+    p.add_argument("--amplitude", type=_number(low=0.0, high=1e6), default=d.amplitude,
+                   help=f"excitation amplitude, duty (default {d.amplitude:g})")
+    p.add_argument("--band", type=float, nargs=2, default=d.band, metavar=("LOW", "HIGH"),
+                   help=f"excitation band as fractions of Nyquist (default {' '.join(f'{b:g}' for b in d.band)})")
+    p.add_argument("--out", default=".", metavar="DIR", help="output folder (default .)")
 
 
 def _identify_parser(p):
@@ -412,11 +442,7 @@ def build_parser():
     p.set_defaults(func=_cmd_inspect)
     p = sub.add_parser("design", help="design the cascade controller from a models.json")
     p.add_argument("models", help="models.json written by identify")
-    p.add_argument("--preset", choices=("derived", "paper"), default="derived",
-                   help="weights of the cascade design: derived from the models and logs (default), or the paper's")
-    p.add_argument("--u-limit", type=_POSITIVE, default=50.0, metavar="U",
-                   help="saturation of u1, u2 in the logs' units (default 50, PWM duty; e.g. the battery "
-                        "voltage for logs in volts)")
+    _add_design_args(p)
     p.add_argument("--out", default="sysid-out", metavar="DIR", help="output folder (default sysid-out)")
     p.set_defaults(func=_cmd_design)
     p = sub.add_parser("validate", help="fit %% and residual tests of saved models on (new) logs")
@@ -425,16 +451,7 @@ def build_parser():
     p.add_argument("--out", metavar="DIR", help="also write DIR/validation.json")
     p.set_defaults(func=_cmd_validate)
     p = sub.add_parser("simulate", help="write closed-loop logs of the simulated robot (the digital twin)")
-    p.add_argument("--experiment", choices=("balance", "yaw"), default="balance")
-    p.add_argument("--seconds", type=_POSITIVE, default=60.0)
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--robot", choices=("nxtway_gs", "mini_segway"), default="nxtway_gs")
-    p.add_argument("--faults", action="store_true", help="Bluetooth link faults as in the sample logs")
-    p.add_argument("--excitation", choices=("prbs", "multisine", "none"), default="prbs")
-    p.add_argument("--amplitude", type=_number(low=0.0, high=1e6), default=6.0, help="excitation amplitude, duty (default 6)")
-    p.add_argument("--band", type=float, nargs=2, default=(0.0, 0.25), metavar=("LOW", "HIGH"),
-                   help="excitation band as fractions of Nyquist (default 0 0.25)")
-    p.add_argument("--out", default=".", metavar="DIR", help="output folder (default .)")
+    _add_simulate_args(p)
     p.set_defaults(func=_cmd_simulate)
     return parser
 

@@ -1,4 +1,5 @@
-"""The identification stage of the workbench: which model is fitted on which logs.
+"""The identification stage of the workbench: every model of :data:`~sysid.model_table.MODEL_TABLE`
+that the logs support, fitted and validated; and saved models validated on new logs.
 
 From a :class:`~sysid.data.Dataset`:
 
@@ -15,25 +16,37 @@ The signal levels of the balance logs (standard deviations of ``u``, ``phi_dot``
 ``theta_dot`` after detrending) are kept for the design's Bryson weights.  What the logs do not
 support is skipped with the reason.  Every fitted model is validated
 on its estimation data (one-step fit, residual tests).
+
+The next stage, the uncertainty weights, is :mod:`sysid.weights`; the models.json document and
+its reader are :mod:`sysid.io.models_json`.
 """
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from .errors import DataError, InputError
-from .estimate import PEMOptions, armax, bj, process_model
-from .models import PolynomialModel, ProcessModel
+from .errors import DataError, InputError, check_choice
+from .estimate import PEMOptions, ProcessResult
+from .io.models_json import models_document
+from .model_table import MODEL_TABLE, ModelRow
 from .validate import compare, resid
 
-__all__ = ["IdentifyOptions", "Identification", "identify", "load_models", "load_models_from_identification",
-           "load_signal_levels", "signal_levels",
-           "validate_models", "UncertaintyOptions",
-           "model_weights", "weights_document"]
+# Moved to their own modules (issue 12); imported from here by files of others until they import
+# them from sysid: tests/test_closed_loop_robots.py (load_signal_levels), tests/test_uncertainty.py,
+# tests/test_model_error.py, bench/weights.py, bench/weights_coverage.py (UncertaintyOptions,
+# model_weights).  Not part of this module's API: remove once they have moved.
+from .io.models_json import load_signal_levels  # noqa: F401, E402
+from .weights import UncertaintyOptions, model_weights  # noqa: F401, E402
+
+__all__ = ["IdentifyOptions", "Identification", "FittedModel", "Skipped", "identify", "signal_levels",
+           "validate_models", "Validation", "ModelValidation", "SkippedValidation", "DETREND"]
+
+DETREND = ("constant", "linear", "none")
+"""What ``IdentifyOptions.detrend`` may remove from every segment before fitting."""
+
+_PEM_IN_JSON = ("max_iter", "tol", "initial", "focus", "offsets")  # PEMOptions in models.json's options
 
 
 @dataclass(frozen=True)
@@ -73,31 +86,47 @@ class IdentifyOptions:
     pem: PEMOptions = field(default_factory=lambda: PEMOptions(offsets="estimate"))
 
     def __post_init__(self):
-        from .errors import check_choice
-
-        check_choice("detrend", self.detrend, ("constant", "linear", "none"))
+        check_choice("detrend", self.detrend, DETREND)
         if len(self.armax) != 4 or len(self.bj) != 5:
             raise InputError(f"armax needs (na, nb, nc, nk) and bj (nb, nc, nd, nf, nk); got {self.armax}, {self.bj}")
 
     def to_dict(self):
-        return {"armax": list(self.armax), "bj": list(self.bj), "yaw_delay": self.yaw_delay,
-                "tilt_zero_at_one": self.tilt_zero_at_one, "motor_delay": self.motor_delay, "detrend": self.detrend,
-                "max_iter": self.pem.max_iter, "tol": self.pem.tol, "initial": self.pem.initial,
-                "focus": self.pem.focus, "offsets": self.pem.offsets}
+        """The ``options`` of models.json: every field, the orders as lists, and the search options."""
+        own = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "pem"}
+        own.update(armax=list(self.armax), bj=list(self.bj))
+        return own | {name: getattr(self.pem, name) for name in _PEM_IN_JSON}
 
 
 @dataclass(frozen=True)
 class FittedModel:
     """One identified model with its validation on the estimation data."""
 
-    key: str
-    label: str
+    row: ModelRow
     result: object
     fit_1step: float
     fit_sim: float | None
     verdict: str
     files: tuple
     refit: object = None  # the fitting function for refits on single logs (warm-started from ``result``)
+
+    @property
+    def key(self):
+        return self.row.key
+
+    @property
+    def label(self):
+        return self.row.label
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A model (or group of models) the logs do not support, and why."""
+
+    model: str
+    reason: str
+
+    def to_dict(self):
+        return {"model": self.model, "reason": self.reason}
 
 
 @dataclass(frozen=True)
@@ -110,30 +139,24 @@ class Identification:
     options: IdentifyOptions
     levels: dict | None = None  # standard deviations of u, phi_dot, theta_dot in the balance logs
 
-    def table(self):
+    def summary(self):
+        """The table of the fitted models (structure, signals, N, fit %, iterations, residual verdict),
+        the process models' gains and time constants, and what was skipped."""
         head = ("model", "structure", "signals", "N", "fit 1-step %", "fit sim %", "iter", "residuals")
         unconverged = []
         rows = []
         for f in self.fitted:
             r = f.result
-            if hasattr(r, "spec"):
-                o = r.model.orders
-                struct = {"armax": f"ARMAX({o['na']},{o['nb']},{o['nc']},{o['nk']})",
-                          "bj": f"BJ({o['nb']},{o['nc']},{o['nd']},{o['nf']},{o['nk']})"}.get(r.spec.structure,
-                                                                                           r.spec.structure)
-                sig = f"{r.model.input_name} -> {r.model.output_name}"
-            else:
-                struct = "K/(Tp+1)"
-                sig = f"{', '.join(r.model.input_names)} -> {r.model.output_name}"
             sim = "unstable" if f.fit_sim is None else f"{f.fit_sim:.1f}"
             done = r.termination.startswith("converged")
             if not done:
                 unconverged.append(f"  {f.label}: the search did not converge ({r.termination}); the model is "
                                    "where it stopped")
-            rows.append((f.label, struct, sig, str(r.n_samples), f"{f.fit_1step:.1f}", sim,
-                         str(r.iterations) + ("" if done else "*"), f.verdict))
+            rows.append((f.label, f.row.describe_structure(r.model), f.row.signals, str(r.n_samples),
+                         f"{f.fit_1step:.1f}", sim, str(r.iterations) + ("" if done else "*"), f.verdict))
+        skipped = [f"skipped {s.model}: {s.reason}" for s in self.skipped]
         if not rows:
-            return "no models fitted"
+            return "\n".join(["no models fitted", *skipped])
         widths = [max(len(x[i]) for x in [head, *rows]) for i in range(len(head))]
         fmt = "  ".join(f"{{:<{w}}}" for w in widths)
         lines = [fmt.format(*head), fmt.format(*("-" * w for w in widths))] + [fmt.format(*r) for r in rows]
@@ -142,58 +165,60 @@ class Identification:
         lines += unconverged
         for f in self.fitted:
             r = f.result
-            if hasattr(r, "K"):
+            if isinstance(r, ProcessResult):
                 for i, name in enumerate(r.model.input_names):
                     lines.append(f"  {f.label}: {name}: K = {r.K[i]:.4g} +- {r.K_std[i]:.2g}, "
                                  f"T = {r.T[i]:.4g} +- {r.T_std[i]:.2g} s, delay {r.delay[i]:g} s")
-        return "\n".join(lines)
+        return "\n".join(lines + skipped)
 
     def to_dict(self):
-        """The models.json document."""
-        models = {}
-        for f in self.fitted:
-            r = f.result
-            if f.key in ("tilt", "wheel"):
-                d = r.to_dict()
-                d.update(fit_percent=f.fit_1step, fit_simulation_percent=f.fit_sim, residuals=f.verdict,
-                         files=list(f.files))
-                models[f.key] = d
-            elif f.key == "motor":
-                e = r.model.entry(0, fit_percent=f.fit_1step)
-                e.update(residuals=f.verdict, files=list(f.files), iterations=r.iterations)
-                models["motor"] = e
-            else:
-                yaw = models.setdefault("yaw", {})
-                names = ("psi_theta1", "psi_theta2") if f.key == "psi" else (f.key,)
-                for i, name in enumerate(names):
-                    e = r.model.entry(i, fit_percent=f.fit_1step)
-                    e.update(residuals=f.verdict, files=list(f.files), iterations=r.iterations)
-                    if f.key == "psi":
-                        e["joint_fit"] = "theta1_dot, theta2_dot -> psi_dot (one two-input fit)"
-                        e["covariance_joint"] = r.model.cov.tolist() if r.model.cov is not None else None
-                    yaw[name] = e
-        return {"Ts": self.Ts, "models": models, "skipped": [{"model": m, "reason": why} for m, why in self.skipped],
-                "signal_levels": self.levels, "options": self.options.to_dict()}
+        """The models.json document (:func:`sysid.io.models_json.models_document`)."""
+        return models_document(self)
 
 
-def _validate(result, data):
-    """Fit % (1-step, simulation) and the residual verdict, all on the same data (``data``)."""
-    c = compare(result.model, data, horizon=1)
-    r = resid(result.model, data)
+def _scores(model, data):
+    """Fit % (1-step, simulation: None for an unstable model) and the residual verdict on ``data``."""
+    f1 = compare(model, data, horizon=1).fit
     try:
-        sim = float(np.mean(compare(result.model, data, horizon=np.inf).fits))
+        fs = compare(model, data, horizon=np.inf).fit
     except InputError:  # an unstable model is not simulated
-        sim = None
-    return float(np.mean(c.fits)), sim, r.verdict
+        fs = None
+    return f1, fs, resid(model, data).verdict
 
 
-def _warm_refit(fit, result, pem):
+def _warm_refit(row, fit, result, pem):
     """The refit on single logs: from ``result`` without restarts for polynomial models (a warm
     start, as MATLAB's ``pem(data, sys)``), ``fit`` itself for the fast first-order fits."""
-    if not hasattr(result, "start_parameters"):
+    if not row.polynomial:
         return fit
     start = result.start_parameters()
-    return lambda d: fit(d, theta0=start, options=replace(pem, restarts=0))
+    return lambda d: fit(d, theta0=start, pem=replace(pem, restarts=0))
+
+
+def _absent(dataset, kind):
+    """Why the models of ``kind`` logs are skipped: no such logs, or none long enough."""
+    short = [lg.path for lg in dataset.logs if lg.experiment == kind]
+    return (f"{kind} log too short ({', '.join(short)}: no segment long enough to use)" if short
+            else f"no {kind} logs")
+
+
+def _files(dataset, kind):
+    """The files of ``kind`` with at least one used segment."""
+    return tuple(lg.path for lg in dataset.logs if lg.experiment == kind and any(s.used for s in lg.segments))
+
+
+def _fit(row, dataset, o):
+    """Fit and validate the model of ``row``; a bad input names the model and its files."""
+    data = row.select(dataset)
+    files = _files(dataset, row.experiment)
+    fit = row.fit(o)
+    try:
+        _check_signals(data)  # on the logged values: detrended, a constant would read as 0
+        result = fit(data if o.detrend == "none" else data.detrend(o.detrend))
+        f1, fs, verdict = _scores(result.model, deviations(data, o.detrend))
+    except InputError as exc:
+        raise type(exc)(f"{row.label} model from {', '.join(files)}: {exc}") from None
+    return FittedModel(row, result, f1, fs, verdict, files, _warm_refit(row, fit, result, o.pem))
 
 
 def identify(dataset, *, options=None):
@@ -215,56 +240,15 @@ def identify(dataset, *, options=None):
         the message names the files.
     """
     o = options or IdentifyOptions()
-    fitted, skipped = [], []
     kinds = dataset.experiments()
-
-    def _absent(kind):
-        short = [lg.path for lg in dataset.logs if lg.experiment == kind]
-        return (f"{kind} log too short ({', '.join(short)}: no segment long enough to use)" if short
-                else f"no {kind} logs")
-
-    def files(kind):
-        return tuple(lg.path for lg in dataset.logs if lg.experiment == kind and any(s.used for s in lg.segments))
-
-    def run(key, label, kind, fit, data):
-        try:
-            _check_signals(data)  # on the logged values: detrended, a constant would read as 0
-            result = fit(data if o.detrend == "none" else data.detrend(o.detrend))
-            f1, fs, verdict = _validate(result, deviations(data, o.detrend))
-        except InputError as exc:
-            raise type(exc)(f"{label} model from {', '.join(files(kind))}: {exc}") from None
-        fitted.append(FittedModel(key, label, result, f1, fs, verdict, files(kind), _warm_refit(fit, result, o.pem)))
-
-    if "balance" in kinds:
-        na, nb, nc, nk = o.armax
-        factor = (1.0, -1.0) if o.tilt_zero_at_one else None
-        run("tilt", "tilt", "balance",
-            lambda d, theta0=None, options=o.pem: armax(d, na=na, nb=nb, nc=nc, nk=nk, b_factor=factor,
-                                                        options=options, theta0=theta0),
-            dataset.select(inputs="u", outputs="phi_dot", experiment="balance"))
-        bnb, bnc, bnd, bnf, bnk = o.bj
-        run("wheel", "wheel", "balance",
-            lambda d, theta0=None, options=o.pem: bj(d, nb=bnb, nc=bnc, nd=bnd, nf=bnf, nk=bnk, options=options,
-                                                     theta0=theta0),
-            dataset.select(inputs="phi_dot", outputs="theta_dot", experiment="balance"))
-        run("motor", "motor", "balance", lambda d: process_model(d, delay=o.motor_delay, options=o.pem),
-            dataset.select(inputs="u", outputs="theta_dot", experiment="balance"))
-        levels = signal_levels(dataset, detrend=o.detrend)
-    else:
-        why = _absent("balance")
-        skipped += [("tilt", why), ("wheel", why), ("motor", why)]
-        levels = None
-    if "yaw" in kinds:
-        def pm(d):
-            return process_model(d, delay=o.yaw_delay, options=o.pem)
-
-        run("theta1_u1", "theta1_u1", "yaw", pm, dataset.select(inputs="u1", outputs="theta1_dot", experiment="yaw"))
-        run("theta2_u2", "theta2_u2", "yaw", pm, dataset.select(inputs="u2", outputs="theta2_dot", experiment="yaw"))
-        run("psi", "psi_theta1,2", "yaw", pm,
-            dataset.select(inputs=["theta1_dot", "theta2_dot"], outputs="psi_dot", experiment="yaw"))
-    else:
-        skipped += [("yaw", _absent("yaw"))]
-    return Identification(dataset.Ts, tuple(fitted), tuple(skipped), o, levels)
+    fitted, skipped = [], {}
+    for row in MODEL_TABLE.values():
+        if row.experiment in kinds:
+            fitted.append(_fit(row, dataset, o))
+        else:
+            skipped.setdefault(row.skipped_as, Skipped(row.skipped_as, _absent(dataset, row.experiment)))
+    levels = signal_levels(dataset, detrend=o.detrend) if "balance" in kinds else None
+    return Identification(dataset.Ts, tuple(fitted), tuple(skipped.values()), o, levels)
 
 
 PLAUSIBLE_MAGNITUDE = (1e-100, 1e100)
@@ -311,203 +295,75 @@ def signal_levels(dataset, *, detrend="none"):
     return {"u": float(np.std(u)), "phi_dot": float(np.std(y[:, 0])), "theta_dot": float(np.std(y[:, 1]))}
 
 
-def load_models_from_identification(ident):
-    """The model objects of an :class:`Identification`, keyed as :func:`load_models` keys them."""
-    return {f.key: f.result.model for f in ident.fitted}
+@dataclass(frozen=True)
+class ModelValidation:
+    """A saved model on (new) logs: N, fit % (1-step, simulation: None when unstable), residual verdict."""
+
+    model: str
+    N: int
+    fit_1step: float
+    fit_simulation: float | None
+    residuals: str
+
+    def line(self):
+        sim = "unstable" if self.fit_simulation is None else f"{self.fit_simulation:.1f}"
+        return f"{self.model:<10} {self.N:>7} {self.fit_1step:>13.1f} {sim:>10}  {self.residuals}"
+
+    def to_dict(self):
+        return {"model": self.model, "N": self.N, "fit_1step": self.fit_1step, "fit_simulation": self.fit_simulation,
+                "residuals": self.residuals}
 
 
-def _read_models_json(path):
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
-    if not isinstance(doc, dict) or "models" not in doc:
-        raise InputError(f"{path}: expected a models.json with a 'models' key")
-    return doc
+@dataclass(frozen=True)
+class SkippedValidation:
+    """A saved model the logs have no experiment for."""
+
+    model: str
+    skipped: str
+
+    def line(self):
+        return f"{self.model:<10} skipped: {self.skipped}"
+
+    def to_dict(self):
+        return {"model": self.model, "skipped": self.skipped}
 
 
-def load_models(path):
-    """Read a models.json: ``{"tilt": PolynomialModel, "wheel": ..., "theta1_u1": ProcessModel, ...}``."""
-    doc = _read_models_json(path)
-    out = {}
-    m = doc["models"]
-    for key in ("tilt", "wheel"):
-        if key in m:
-            out[key] = PolynomialModel.from_dict(m[key])
-    if "motor" in m:
-        out["motor"] = ProcessModel.from_dict(m["motor"])
-    yaw = m.get("yaw", {})
-    for key in ("theta1_u1", "theta2_u2"):
-        if key in yaw:
-            out[key] = ProcessModel.from_dict(yaw[key])
-    if "psi_theta1" in yaw and "psi_theta2" in yaw:
-        a, b = yaw["psi_theta1"], yaw["psi_theta2"]
-        cov = a.get("covariance_joint")
-        out["psi"] = ProcessModel(K=(a["K"], b["K"]), T=(a["T"], b["T"]), delay=(a["delay"], b["delay"]),
-                                  Ts=a["Ts"], noise_variance=a.get("noise_variance", 0.0),
-                                  cov=None if cov is None else np.asarray(cov),
-                                  input_names=(a["input"], b["input"]), output_name=a["output"])
-    return out
+@dataclass(frozen=True)
+class Validation:
+    """Saved models on (new) logs: one :class:`ModelValidation` or :class:`SkippedValidation` per model."""
 
+    rows: tuple
 
-def load_signal_levels(path):
-    """The ``signal_levels`` of a models.json (None when it has none, e.g. no balance logs)."""
-    return _read_models_json(path).get("signal_levels")
+    def summary(self):
+        head = f"{'model':<10} {'N':>7} {'fit 1-step %':>13} {'fit sim %':>10}  residuals"
+        return "\n".join([head, *(r.line() for r in self.rows)])
 
-
-_SIGNALS = {"tilt": ("u", "phi_dot", "balance"), "wheel": ("phi_dot", "theta_dot", "balance"),
-            "motor": ("u", "theta_dot", "balance"),
-            "theta1_u1": ("u1", "theta1_dot", "yaw"), "theta2_u2": ("u2", "theta2_dot", "yaw"),
-            "psi": (["theta1_dot", "theta2_dot"], "psi_dot", "yaw")}
+    def to_dict(self):
+        """``{"rows": [...]}`` (validation.json adds the models file)."""
+        return {"rows": [r.to_dict() for r in self.rows]}
 
 
 def validate_models(models, dataset, *, detrend="none"):
     """Fit % (1-step and simulation) and residual verdicts of saved models on (new) logs.
 
+    Parameters
+    ----------
+    models : dict
+        From :func:`sysid.load_models`, keyed as :data:`~sysid.model_table.MODEL_TABLE`.
+    dataset : Dataset
+
     Returns
     -------
-    list of dict
-        One row per model that the dataset has logs for.
+    Validation
+        One row per model, skipped when the dataset has no logs for it.
     """
     rows = []
     kinds = dataset.experiments()
     for key, model in models.items():
-        ins, out, kind = _SIGNALS[key]
-        if kind not in kinds:
-            rows.append({"model": key, "skipped": f"no {kind} logs"})
+        row = MODEL_TABLE[key]
+        if row.experiment not in kinds:
+            rows.append(SkippedValidation(key, f"no {row.experiment} logs"))
             continue
-        data = deviations(dataset.select(inputs=ins, outputs=out, experiment=kind), detrend)
-        f1 = compare(model, data, horizon=1).fit
-        try:
-            fs = compare(model, data, horizon=np.inf).fit
-        except InputError:
-            fs = None
-        rows.append({"model": key, "N": data.N, "fit_1step": f1, "fit_simulation": fs,
-                     "residuals": resid(model, data).verdict})
-    return rows
-
-
-@dataclass(frozen=True)
-class UncertaintyOptions:
-    """Options of the uncertainty stage (see :mod:`sysid.uncertainty`).
-
-    Attributes
-    ----------
-    order : {1, 2, 3}
-    domain : {"continuous", "discrete"}
-    kind : {"multiplicative", "additive"}
-    confidence : float
-    n_samples : int
-    seed : int
-    refits : bool
-        Also fit every model on each log separately when there are several logs of its kind,
-        or on each segment of a single log; only data sets with at least ``min_refit_samples``
-        used samples are refitted.
-    min_refit_samples : int
-    structure : bool
-        Add the structural part: a model error model fitted to each model's residuals on its
-        estimation data (:func:`sysid.uncertainty.model_error_model`).  False: the parameter
-        spread alone, as before.
-    error_criterion : {"bic", "aic"}
-        Order selection of the model error model.
-    """
-
-    order: int = 2
-    domain: str = "continuous"
-    kind: str = "multiplicative"
-    confidence: float = 0.95
-    n_samples: int = 200
-    seed: int = 0
-    refits: bool = True
-    min_refit_samples: int = 2000
-    structure: bool = True
-    error_criterion: str = "bic"
-
-    def __post_init__(self):
-        from .errors import check_choice
-
-        check_choice("error_criterion", self.error_criterion, ("bic", "aic"))
-
-    def to_dict(self):
-        return dict(order=self.order, domain=self.domain, kind=self.kind, confidence=self.confidence,
-                    n_samples=self.n_samples, seed=self.seed, refits=self.refits,
-                    min_refit_samples=self.min_refit_samples, structure=self.structure,
-                    error_criterion=self.error_criterion)
-
-
-def _refit_units(dataset, ins, outp, kind, files, min_samples):
-    """The separate data sets for refits: each log when there are several, else each long segment."""
-    if len(files) > 1:
-        units = [dataset.select(inputs=ins, outputs=outp, experiment=kind, source=path) for path in files]
-    else:
-        whole = dataset.select(inputs=ins, outputs=outp, experiment=kind)
-        units = [whole.experiment(i) for i in range(whole.n_experiments)] if whole.n_experiments > 1 else []
-    return [u for u in units if u.N >= min_samples]
-
-
-def model_weights(ident, dataset, *, options=None):
-    """Uncertainty weights of every identified model.
-
-    Each weight covers the parameter spread (sampled parameters, refits) plus, with
-    ``options.structure``, the structural error that a model error model finds in the model's
-    residuals on its estimation data (the same logs, signals and detrending as the fit).  A model
-    whose residuals cannot be modelled (an unstable predictor, too few samples) keeps the
-    variance part and says why in ``weight.structure["skipped"]``.
-
-    Returns
-    -------
-    dict
-        ``key -> (UncertaintyWeight, errors, n_refits)`` with keys ``tilt``, ``wheel``, ``motor``,
-        ``theta1_u1``, ``theta2_u2``, ``psi_theta1``, ``psi_theta2``.
-    """
-
-    from .uncertainty import model_error_model, uncertainty
-
-    o = options or UncertaintyOptions()
-    detrend = ident.options.detrend
-    out = {}
-    for f in ident.fitted:
-        ins, outp, kind = _SIGNALS[f.key]
-        refits = []
-        if o.refits:
-            for data in _refit_units(dataset, ins, outp, kind, f.files, o.min_refit_samples):
-                if detrend != "none":
-                    data = data.detrend(detrend)
-                try:
-                    refits.append(f.refit(data))
-                except InputError:
-                    continue  # a log too poor to fit alone does not enter the spread
-        mem, skipped = None, None
-        if o.structure:
-            data = dataset.select(inputs=ins, outputs=outp, experiment=kind)
-            if detrend != "none":
-                data = data.detrend(detrend)
-            try:
-                mem = model_error_model(f.result, data, criterion=o.error_criterion)
-            except InputError as exc:  # the variance part stands alone; the reason is reported
-                skipped = str(exc)
-        inputs = [0, 1] if f.key == "psi" else [0]
-        for i in inputs:
-            key = {"psi": ("psi_theta1", "psi_theta2")[i]}.get(f.key, f.key)
-            w, errs = uncertainty(f.result, refits=refits, model_error=mem, order=o.order, domain=o.domain,
-                                  kind=o.kind, confidence=o.confidence, n_samples=o.n_samples, seed=o.seed,
-                                  input=i)
-            if skipped is not None:
-                w = replace(w, structure={"skipped": skipped})
-            out[key] = (w, errs, len(refits))
-    return out
-
-
-def weights_document(weights, options):
-    """The uncertainty.json document, keyed like models.json."""
-    models = {}
-    for key, (w, _, _) in weights.items():
-        d = w.to_dict()
-        if key in ("tilt", "wheel", "motor"):
-            models[key] = d
-        else:
-            models.setdefault("yaw", {})[key] = d
-    return {"models": models, "options": options.to_dict()}
+        data = deviations(row.select(dataset), detrend)
+        rows.append(ModelValidation(key, data.N, *_scores(model, data)))
+    return Validation(tuple(rows))

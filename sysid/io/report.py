@@ -167,8 +167,8 @@ class IngestReport:
     def to_dict(self):
         return {"files": [f.to_dict() for f in self.files]}
 
-    def table(self):
-        """Return the report as a fixed-width text table plus the details."""
+    def summary(self):
+        """The report as a fixed-width text table plus the details."""
         head = ("file", "exp", "rows", "kept", "missing", "dup", "confl", "corrupt", "segments", "used s")
         body = []
         for f in self.files:

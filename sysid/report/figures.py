@@ -1,4 +1,8 @@
-"""Figures (matplotlib, non-interactive backend when saving files)."""
+"""Figures (matplotlib).
+
+The library draws; it does not choose matplotlib's backend (the CLI selects its own, to write
+files; a notebook keeps the one its user has).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +11,7 @@ import numpy as np
 __all__ = ["plot_uncertainty"]
 
 
-def plot_uncertainty(weight, errors, *, title="", ax=None, max_lines=60):
+def plot_uncertainty(weight, *, title="", ax=None, max_lines=60):
     """Relative (or additive) model errors, their envelope and |W| over frequency.
 
     With a structural part (a weight from estimation data) the plot shows the variance part,
@@ -16,8 +20,8 @@ def plot_uncertainty(weight, errors, *, title="", ax=None, max_lines=60):
     Parameters
     ----------
     weight : UncertaintyWeight
-    errors : ndarray (n_models, n_freq)
-        From :func:`sysid.uncertainty.uncertainty`.
+        From :func:`sysid.uncertainty.uncertainty`; its ``errors`` (the sampled and refitted
+        models' errors, one row each) are drawn when it has them.
     title : str
     ax : matplotlib Axes, optional
     max_lines : int
@@ -27,21 +31,19 @@ def plot_uncertainty(weight, errors, *, title="", ax=None, max_lines=60):
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib
-
     if ax is None:
-        matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
+        import matplotlib.pyplot as plt  # here, not at the top: matplotlib costs ~0.4 s to import
 
         fig, ax = plt.subplots(figsize=(7, 4.2))
     else:
         fig = ax.figure
     w = weight.frequencies
+    errors = weight.errors if weight.errors is not None else ()
     step = max(1, len(errors) // max_lines)
     for i, e in enumerate(errors[::step]):
         ax.loglog(w, np.maximum(e, 1e-12), color="0.75", lw=0.6,
                   label="sampled / refitted models" if i == 0 else None)
-    structure = getattr(weight, "structure_envelope", None)
+    structure = weight.structure_envelope
     if structure is None:
         ax.loglog(w, weight.envelope, color="C0", lw=1.8, label=f"envelope ({weight.confidence:g} quantile)")
     else:
