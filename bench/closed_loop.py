@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 import sysid
-from sysid.design.cascade import close_forward_loop, design_cascade, forward_step
+from sysid.design import design_cascade
 from sysid.identify import IdentifyOptions, identify
 from sysid.sim import ROBOTS, SAMPLE_FAULTS, ExperimentConfig, RobotFell, SensorParams, simulate
 from sysid.sim.linear import planar_measurement_model
@@ -37,11 +37,11 @@ QUIET = SensorParams.ideal()
 
 
 def linear_step(cas, robot, seconds=20.0):
-    loop = close_forward_loop(cas, *planar_measurement_model(robot))
-    rho = float(np.abs(np.linalg.eigvals(loop[0])).max())
+    loop = cas.close_on(planar_measurement_model(robot))
+    rho = loop.spectral_radius
     if rho >= 1:
         return rho, None, None
-    th, u = forward_step(loop, int(seconds / TS), amplitude=STEP)
+    th, u = loop.step(int(seconds / TS), amplitude=STEP)
     out = np.nonzero(np.abs(th - STEP) > 0.02 * STEP)[0]
     return rho, (out[-1] + 1) * TS if out.size else 0.0, float(np.abs(u).max())
 

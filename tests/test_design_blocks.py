@@ -36,7 +36,7 @@ def test_realizations_have_the_paper_orders():
     # the realisation has the model's plant frequency response
     m = sysid.PolynomialModel(B=BJ_B, C=BJ_C, D=BJ_D, F=BJ_F, Ts=TS)
     w = np.array([0.5, 20.0, 300.0])
-    np.testing.assert_allclose(freq(wheel.A, wheel.B, wheel.C, np.zeros((1, 1)), w), m.freqresp(w)["response"],
+    np.testing.assert_allclose(freq(wheel.A, wheel.B, wheel.C, np.zeros((1, 1)), w), m.freqresp(w).response,
                                rtol=1e-8)
 
 
@@ -85,6 +85,10 @@ def test_current_estimate_kalman_filter_equations_11_12():
     # the estimation-error dynamics of form (10) are stable
     err_dyn = (np.eye(9) - kf.L @ tilt.C) @ tilt.A
     assert np.abs(np.linalg.eigvals(err_dyn)).max() < 1
+    # python-control's one-step predictor has the same covariance and the gain A L
+    L_pred, P, _ = control.dlqe(tilt.A, np.eye(9), tilt.C, Qw, 1e-5)
+    np.testing.assert_allclose(kf.D, P, rtol=1e-7, atol=1e-9 * np.abs(P).max())
+    np.testing.assert_allclose(kf.predictor_gain(tilt.A), L_pred, rtol=1e-7)
 
 
 def simulate_tilt_loop(loop, r, n, *, A=None, B=None, C=None, K_r=0.0, measured=False):
@@ -136,9 +140,9 @@ def test_servo_closed_loop_equals_its_step_by_step_law(integral, integrate):
         assert dc == pytest.approx(1.0, rel=1e-9)  # integral action: unit DC gain either way
     else:
         # no integral: the reference gain makes the loop's peak gain one
-        from sysid.design.frequency import frequency_grid, ss_freqresp
+        from sysid.design.frequency import loop_grid, ss_freqresp
 
-        peak = np.abs(ss_freqresp(sv.A_cl, sv.G_cl, sv.C_y, 0.0, frequency_grid(TS), TS)).max()
+        peak = np.abs(ss_freqresp(sv.A_cl, sv.G_cl, sv.C_y, 0.0, loop_grid(TS), TS)).max()
         assert peak == pytest.approx(1.0, rel=1e-9)
 
 
@@ -204,7 +208,7 @@ def test_common_factors_are_cancelled_without_changing_the_transfer_functions():
     np.testing.assert_allclose(np.roots(np.trim_zeros(r.B, "f")), [0.5])
     np.testing.assert_allclose(np.roots(r.C), [0.3])
     w = np.geomspace(0.5, 0.8 * np.pi / 0.005, 50)
-    g0, g1 = m.freqresp(w)["magnitude"], r.freqresp(w)["magnitude"]
+    g0, g1 = m.freqresp(w).magnitude, r.freqresp(w).magnitude
     assert np.max(np.abs(g1 / g0 - 1)) < 0.02  # the residual of a 1e-3 offset near z = -1
     unstable = PolynomialModel(A=P([1.03, 0.5]), B=np.r_[0, 0.2 * P([1.031])], C=P([1.0299 * 0 + 0.2]), Ts=0.005)
     assert cancel_common_factors(unstable) is unstable

@@ -77,7 +77,8 @@ def test_several_experiments_are_independent():
     assert not np.allclose(d.outputs[0][:500], d.outputs[1][:500])
 
 
-@pytest.mark.parametrize("A, B, F, rho", [([1.0], BJ_B, BJ_F, 10.0), (np.poly([1.05, 0.7]), [0, 0, 0.5, 0.2], [1.0], 1.0)])
+@pytest.mark.parametrize("A, B, F, rho", [([1.0], BJ_B, BJ_F, 10.0),
+                                         (np.poly([1.05, 0.7]), [0, 0, 0.5, 0.2], [1.0], 1.0)])
 def test_lqg_controller_places_the_lqr_and_kalman_poles(A, B, F, rho):
     # separation: the loop's poles (roots of A F Kd + B Kn) are those of the LQR and of the
     # Kalman predictor, here designed independently by python-control on its own realisation

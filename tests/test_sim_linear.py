@@ -42,7 +42,10 @@ def test_linear_measurement_model_matches_the_nonlinear_simulator(robot, lowpass
     # per RK4 sub-step (3 % rms on phi_dot with 5 sub-steps, 0.9 % with 20); the linear model
     # discretises it exactly.
     sensors = replace(QUIET, gyro_lowpass_hz=lowpass)
-    A, B, C = planar_measurement_model(robot, T0=TS, delay=2, sensors=sensors)
+    plant = planar_measurement_model(robot, T0=TS, delay=2, sensors=sensors)
+    assert list(plant.input_labels) == ["u"] and list(plant.output_labels) == ["theta", "theta_dot", "phi_dot"]
+    assert plant.dt == TS
+    A, B, C = plant.A, plant.B, plant.C
     n = 1200
     exc = 0.5 * np.sign(np.sin(2 * np.pi * np.arange(n) * TS * 1.3))  # small: the linear regime
     res = simulate(ExperimentConfig(seconds=n * TS, robot=robot, excitation="none", sensors=sensors), seed=0,

@@ -1,6 +1,6 @@
 r"""Presets of the cascade design: the paper's numbers, and weights derived from the robot at hand.
 
-``"paper"`` -- :class:`~sysid.design.cascade.CascadeOptions` defaults: the paper's weights,
+``"paper"`` -- :class:`~sysid.design.options.CascadeOptions` defaults: the paper's weights,
 its integral state on ``phi_dot`` and its ``theta_dot`` plant (14) x BJ.  They were tuned for
 the paper's robot and signal units.
 
@@ -28,8 +28,9 @@ rule (a weight is one over the square of the largest acceptable value) and the m
   redundancy as the paper's integral of ``phi_dot``) and it damps ``theta`` itself.
 - PI_psi (with yaw models): crossover ``w_psi = yaw_bandwidth``: ``Kp = w_psi / g`` with the yaw gain
   ``g = K_psi2 K_2 - K_psi1 K_1`` (rad/s of ``psi_dot`` per duty of ``u_t``, from the motor and
-  yaw-rate models), ``Ki = Kp w_psi / 10``; KF_psi: measurement variance the yaw-rate model's
-  noise variance, ``D_theta`` the wheel-rate models' noise variance.
+  yaw-rate models), ``Ki = Kp w_psi / yaw_pi_zero_factor`` (the PI's zero a decade below the
+  crossover); KF_psi: measurement variance the yaw-rate model's noise variance, ``D_theta`` the
+  wheel-rate models' noise variance.
 """
 
 from __future__ import annotations
@@ -39,8 +40,11 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from ..errors import InputError
+from .frequency import bandwidth
+from .loops import Loops, design_loops
+from .options import CascadeOptions
 
-__all__ = ["PRESETS", "DerivedRule", "derived_options"]
+__all__ = ["PRESETS", "DerivedRule", "Derived", "derived_options"]
 
 PRESETS = ("derived", "paper")
 
@@ -59,12 +63,17 @@ class DerivedRule:
         ``Kp`` of PID_theta as a fraction of the theta_dot loop's -3 dB bandwidth.
     yaw_bandwidth : float
         ``w_psi``, rad/s: crossover of the yaw-angle loop.
+    yaw_pi_zero_factor : float
+        PI_psi's zero ``Ki / Kp`` lies this factor below ``w_psi`` (``Ki = Kp w_psi /
+        yaw_pi_zero_factor``): a decade, so that the integral action, which only has to remove
+        the static error, adds little phase lag at the crossover.
     """
 
     sigma_factor: float = 3.0
     thetadot_integral_bandwidth: float = 3.0
     pid_bandwidth_ratio: float = 0.25
     yaw_bandwidth: float = 2.0
+    yaw_pi_zero_factor: float = 10.0
 
     def __post_init__(self):
         for name, v in asdict(self).items():
@@ -90,8 +99,28 @@ def _levels(levels):
     return out
 
 
-def derived_options(models, levels, *, u_limit=50.0, rule=None):
-    """The ``"derived"`` preset's :class:`CascadeOptions` for these models, and how each number came.
+@dataclass(frozen=True)
+class Derived:
+    """The ``"derived"`` preset for a set of models: the options and how each number came.
+
+    Attributes
+    ----------
+    options : CascadeOptions
+    derivation : dict
+        The inputs and rules used (written to controller.json as ``derivation``).
+    loops : Loops
+        :func:`~sysid.design.loops.design_loops` for ``options`` (the PID and PI gains do not enter
+        them), so that the cascade need not design them again.
+    """
+
+    options: CascadeOptions
+    derivation: dict
+    loops: Loops
+
+
+def derived_options(models: dict, levels: dict | None, *, u_limit: float | None = None,
+                    rule: DerivedRule | None = None) -> Derived:
+    """The ``"derived"`` preset's :class:`~sysid.design.options.CascadeOptions` for these models.
 
     Parameters
     ----------
@@ -99,28 +128,23 @@ def derived_options(models, levels, *, u_limit=50.0, rule=None):
         As for :func:`~sysid.design.cascade.design_cascade`; needs ``tilt`` and ``motor``.
     levels : dict
         Standard deviations of ``u`` (duty), ``phi_dot`` and ``theta_dot`` (rad/s) in the balance logs.
-    u_limit : float
-        Saturation of ``u1`` and ``u2`` in the logs' units (duty; volts for the Mini Segway logs).
+    u_limit : float, optional
+        Saturation of ``u1`` and ``u2`` in the logs' units (duty; volts for the Mini Segway logs);
+        default ``CascadeOptions.u_limit``.
     rule : DerivedRule, optional
         The rules' constants (default ``DerivedRule()``).
 
     Returns
     -------
-    options : CascadeOptions
-    rule : dict
-        The inputs and rules used (written to controller.json as ``derivation``).
-    loops : tuple
-        :func:`~sysid.design.cascade.design_loops` for ``options`` (the PID and PI gains do not
-        enter them), so the cascade need not design them again.
+    Derived
     """
-    from .cascade import CascadeOptions, design_loops
-    from .frequency import bandwidth
-
     c = rule or DerivedRule()
     lv = _levels(levels)
     if "tilt" not in models or "motor" not in models:
         raise InputError("the 'derived' preset needs the tilt (u -> phi_dot) and motor (u -> theta_dot) models "
                          "from balance logs")
+    if u_limit is None:
+        u_limit = CascadeOptions.u_limit
     if not (np.isfinite(u_limit) and u_limit > 0):
         raise InputError(f"u_limit must be a positive number (the duty limit in the logs' units), got {u_limit}")
     base = CascadeOptions(u_limit=float(u_limit))
@@ -138,7 +162,7 @@ def derived_options(models, levels, *, u_limit=50.0, rule=None):
         pid_ki=0.0, pid_kd=0.0,
     )
     loops = design_loops(models, o)
-    sv = loops[2]
+    sv = loops.thetadot
     w_b = bandwidth(sv.A_cl, sv.G_cl, sv.C_y, models["tilt"].Ts)
     o = replace(o, pid_kp=c.pid_bandwidth_ratio * w_b)
     how = {
@@ -158,11 +182,11 @@ def derived_options(models, levels, *, u_limit=50.0, rule=None):
             raise InputError(f"the yaw models give a yaw gain g = K_psi2 K_2 - K_psi1 K_1 = {g:.4g} <= 0 "
                              "(psi_dot per duty of u_t); check the sign convention of the yaw logs")
         kp = c.yaw_bandwidth / g
-        o = replace(o, pi_psi_kp=kp, pi_psi_ki=kp * c.yaw_bandwidth / 10,
+        o = replace(o, pi_psi_kp=kp, pi_psi_ki=kp * c.yaw_bandwidth / c.yaw_pi_zero_factor,
                     kf_psi_rv=float(psi.noise_variance) if psi.noise_variance > 0 else base.kf_psi_rv,
                     D_theta=float(np.mean([m1.noise_variance, m2.noise_variance])) or base.D_theta)
         how.update(yaw_gain=g, yaw_bandwidth_rad_s=c.yaw_bandwidth,
-                    pi_psi_rule="Kp = yaw bandwidth / yaw gain, Ki = Kp x bandwidth / 10")
+                   pi_psi_rule=f"Kp = yaw bandwidth / yaw gain, Ki = Kp x bandwidth / {c.yaw_pi_zero_factor:g}")
     else:
         how["pi_psi_rule"] = "yaw models incomplete: the paper's PI_psi numbers"
-    return o, how, loops
+    return Derived(o, how, loops)

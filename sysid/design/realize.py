@@ -10,9 +10,10 @@ BJ(3,3,3,7,1) (the paper's 6 wheel states come from a reduction, see
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy import linalg
 
 __all__ = ["Realization", "realize", "realize_process", "cancel_common_factors"]
 
@@ -35,7 +36,7 @@ class Realization:
 
     def to_control(self):
         """``control.StateSpace`` from ``[u, v]`` to ``y``."""
-        import control
+        import control  # 0.3-0.5 s to import: see sysid.design.loops.thetadot_plant
 
         return control.ss(self.A, np.hstack((self.B, self.J)), self.C, np.array([[0.0, self.H]]), self.Ts)
 
@@ -48,8 +49,6 @@ def _well_conditioned(A, B, C, J):
     orthogonal Schur transformation followed by diagonal balancing (``scipy.linalg.matrix_balance``)
     keeps the transfer functions and the order.
     """
-    from scipy import linalg
-
     _, Z = linalg.schur(A, output="real")
     A1, B1, C1, J1 = Z.T @ A @ Z, Z.T @ B, C @ Z, Z.T @ J
     _, (scale, _) = linalg.matrix_balance(A1, permute=False, separate=True)
@@ -99,8 +98,6 @@ def cancel_common_factors(model, *, tol=5e-3):
     PolynomialModel
         ``model`` itself when nothing cancels.
     """
-    from dataclasses import replace
-
     A, B, C, D, F = (np.asarray(getattr(model, k), float) for k in "ABCDF")
     nk = int(np.argmax(np.abs(B) > 0)) if np.any(B) else 0
     Bp, held = B[nk:], 0

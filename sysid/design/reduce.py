@@ -98,7 +98,7 @@ class ReducedModel:
         return self.A.shape[0]
 
     def to_control(self):
-        import control
+        import control  # 0.3-0.5 s to import: see sysid.design.loops.thetadot_plant
 
         return control.ss(self.A, self.B, self.C, self.D, self.Ts)
 

@@ -12,8 +12,8 @@ Plant ``x+ = A x + B w + J v``, ``y = C x`` (no feedthrough), reference ``r``.  
   ``C x_hat``, not ``y``, to ``r``, and a biased filter leaves ``y`` off.
 - ``integral=False`` -- LQR on the plant alone, ``Q = q_output C'C``, and the reference enters
   through a feedforward gain, ``w = K_r r - K x_hat``, that makes the closed loop's largest gain
-  ``max_w |r -> y|`` one (its H-infinity norm, on a 4000-point frequency grid).  This is the
-  form for the tilt-rate loop of a balancing robot, whose ``u -> phi_dot`` has a zero at
+  ``max_w |r -> y|`` one (its H-infinity norm, on :func:`~sysid.design.frequency.loop_grid`).
+  This is the form for the tilt-rate loop of a balancing robot, whose ``u -> phi_dot`` has a zero at
   ``z = 1`` (a constant duty cannot hold a constant tilt rate): no gain gives unit DC gain, and a
   DC-based normalisation (the LQ tracker's ``K_r = (R + B'PB)^-1 B'(I - (A - BK)')^-1 C'Q``)
   scales with the model's near-zero DC gain, which identification determines worst.
@@ -39,7 +39,7 @@ import numpy as np
 
 from ..errors import InputError, check_choice
 from .frequency import peak_gain
-from .riccati import dlqr, kalman_current
+from .riccati import KalmanFilter, LQRGain, dlqr, kalman_current
 
 __all__ = ["Servo", "lqg_servo", "INTEGRATE"]
 
@@ -80,17 +80,17 @@ class Servo:
     C_w: np.ndarray
     D_w: np.ndarray
     integrate: str | None = None  # "estimate" or "measurement" (None without integral action)
-    lqr: object = None  # the LQRGain (P, and the Riccati residual check) of the (augmented) plant
-    kf: object = None  # the KalmanFilter (D, De, residual checks)
-    lqr_problem: tuple = ()  # (A, B, Q, R) the LQR solved
-    kf_problem: tuple = ()  # (A, C, Qw, Rv) the filter solved
+    lqr: LQRGain | None = None  # P, and the Riccati residual check, of the (augmented) plant
+    kf: KalmanFilter | None = None  # D, De, residual checks
+    lqr_problem: tuple[np.ndarray, ...] = ()  # (A, B, Q, R) the LQR solved
+    kf_problem: tuple[np.ndarray, ...] = ()  # (A, C, Qw, Rv) the filter solved
 
     @property
-    def poles(self):
+    def poles(self) -> np.ndarray:
         return np.linalg.eigvals(self.A_cl)
 
     @property
-    def stable(self):
+    def stable(self) -> bool:
         return bool(np.abs(self.poles).max() < 1)
 
 

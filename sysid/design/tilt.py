@@ -1,26 +1,31 @@
-r"""The inner loop of the cascade: LQR_phidot with integral action and KF_phidot (eqs. (3)-(14)).
+r"""The inner loop of the cascade: LQR_phidot and KF_phidot (eqs. (3)-(14)).
 
-Design, from the tilt model's realisation (1) ``x+ = A x + B u + J v``, ``phi_dot = C x + H v``:
+Designed from the tilt model's realisation (1) ``x+ = A x + B u + J v``, ``phi_dot = C x + H v``,
+in one of the two forms of :mod:`sysid.design.servo` (``CascadeOptions.phidot_integral``):
 
-- Augmented system (5) with the integral state ``x_i+ = x_i + T0 (r_phidot - phi_dot)``:
-  ``Abar = [[1, -T0 C], [0, A]]``, ``Bbar = [0; B]`` (``G = [T0; 0]``, see ERRATA).
-- LQR (6)-(8): ``Q = diag(q_integral, q_output C'C)``, ``R = r``; ``Kbar = [-K_i, K]``, so
-  ``u = K_i x_i - K x``.
-- KF_phidot (10)-(12), current-estimate form, process noise ``J Dv J'`` and measurement-noise
-  variance ``kf_rv``.
-- Control law (9): ``u = K_i x_i - K x_hat``, ``x_i+ = x_i + T0 (r_phidot - C x_hat)``.
+- with the paper's integral state (5) ``x_i+ = x_i + T0 (r_phidot - phi_dot)``:
+  ``Abar = [[1, -T0 C], [0, A]]``, ``Bbar = [0; B]`` (``G = [T0; 0]``, see ERRATA); LQR (6)-(8)
+  with ``Q = diag(q_integral, q_output C'C)``, ``R = r``, ``Kbar = [-K_i, K]``; control law (9)
+  ``u = K_i x_i - K x_hat``, ``x_i+ = x_i + T0 (r_phidot - C x_hat)``.  Its DC gain from
+  ``r_phidot`` to ``phi_dot`` is 1.
+- without it (the ``derived`` preset; a balancing robot's ``u -> phi_dot`` has a zero at
+  ``z = 1``, which makes the integral state uncontrollable): the LQ tracker
+  ``u = K_r r_phidot - K x_hat`` with ``Q = q_output C'C``.
 
-Closed loop (13), derived here from (1), (9) and (10) without noise: the filter's innovation is
+KF_phidot (10)-(12) is in current-estimate form, process noise ``J Dv J'`` and measurement-noise
+variance ``kf_rv``.
+
+Closed loop (13), derived from (1), (9) and (10) without noise: the filter's innovation is
 ``phi_dot(k+1) - C B u - C A x_hat = C A (x - x_hat)``, so with the state ``[x_i, x, x_hat]``
 
 .. math::
    \tilde A = \begin{bmatrix} 1 & 0 & -T_0 C \\ B K_i & A & -B K \\ B K_i & L C A & A - B K - L C A \end{bmatrix},
-   \quad \tilde G = \begin{bmatrix} T_0 \\ 0 \\ 0 \end{bmatrix}, \quad \tilde C = [0\ \ C\ \ 0].
+   \quad \tilde G = \begin{bmatrix} T_0 \\ 0 \\ 0 \end{bmatrix}, \quad \tilde C = [0\ \ C\ \ 0]
 
-(The printed (13) differs in its last block row; the form above follows from the paper's own
-(9) and (10) and is checked against a step-by-step simulation of them in the tests.)  Its DC
-gain from ``r_phidot`` to ``phi_dot`` is 1 (integral action).  (14) is its reduction to two
-states by discrete balanced truncation with matched DC gain.
+(``[x, x_hat]`` without the integral state).  The printed (13) differs in its last block row;
+the form above follows from the paper's own (9) and (10) and is checked against a step-by-step
+simulation of them in the tests.  (14) is its reduction to ``reduced_order`` states (the paper:
+two) by discrete balanced truncation with matched DC gain.
 """
 
 from __future__ import annotations
@@ -30,10 +35,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from .frequency import ss_freqresp
+from .frequency import error_band_grid, ss_freqresp
+from .options import PAPER, CascadeOptions
 from .realize import realize
-from .reduce import balanced_reduction
-from .servo import lqg_servo
+from .reduce import ReducedModel, balanced_reduction
+from .servo import Servo, lqg_servo
 
 __all__ = ["TiltLoop", "design_tilt_loop"]
 
@@ -45,11 +51,11 @@ class TiltLoop:
     Attributes
     ----------
     A, B, C, J : ndarray
-        Realisation (1) of the tilt model (the one designed on, after ``model_order``).
+        Realisation (1) of the tilt model (the one designed on, after ``tilt_order``).
     servo : Servo
         LQR_phidot + KF_phidot and their closed loop (:mod:`sysid.design.servo`).
     reduced : ReducedModel
-        (14): two states, matched DC.
+        (14): ``reduced_order`` states, matched DC.
     reduction_error : float
         Largest relative error of (14) against (13) below ``error_band`` rad/s.
     error_band : float
@@ -65,8 +71,8 @@ class TiltLoop:
     B: np.ndarray
     C: np.ndarray
     J: np.ndarray
-    servo: object
-    reduced: object
+    servo: Servo
+    reduced: ReducedModel
     reduction_error: float
     error_band: float
     T0: float
@@ -80,36 +86,28 @@ class TiltLoop:
     G_cl = property(lambda self: self.servo.G_cl)
     C_cl = property(lambda self: self.servo.C_y)
 
-    def closed_loop_poles(self):
+    def closed_loop_poles(self) -> np.ndarray:
         return np.linalg.eigvals(self.A_cl)
 
-    def closed_loop_response(self, omega):
+    def closed_loop_response(self, omega) -> np.ndarray:
         """Frequency response of (13) at ``omega`` (rad/s)."""
         return ss_freqresp(self.A_cl, self.G_cl, self.C_cl, 0.0, omega, self.T0)
 
 
-def design_tilt_loop(tilt_model, *, integral=True, q_integral=4000.0, q_output=2.0, r=3.0, kf_rv=1e-5,
-                     reduced_order=2, error_band=None, integrate="estimate", model_order=None):
+def design_tilt_loop(tilt_model, options: CascadeOptions = PAPER, *, error_band: float | None = None) -> TiltLoop:
     """Design LQR_phidot + KF_phidot on an identified tilt model and reduce the loop to (14).
 
     Parameters
     ----------
     tilt_model : PolynomialModel
         ``u -> phi_dot`` (ARMAX in the paper).
-    integral : bool
-        The paper's integral state on ``phi_dot`` (True), or the LQ tracker without it (False,
-        see :mod:`sysid.design.servo`).
-    q_integral, q_output, r : float
-        ``Q = diag(q_integral, q_output C'C)``, ``R = r`` (the paper: 4000, 2, 3).
-    kf_rv : float
-        Measurement-noise variance of KF_phidot, (rad/s)^2 (the paper: 1e-5).
-    reduced_order : int
-        States of (14) (the paper: 2).
-    integrate : {"estimate", "measurement"}
-        What the integral state integrates (the paper: the estimate, eq. (9)).
-    model_order : int, optional
-        Reduce the realisation (1) (input and noise input together, unstable modes kept) to this
-        many states by balanced truncation before the design; None designs on the full order.
+    options : CascadeOptions
+        Its LQR_phidot and KF_phidot fields: ``phidot_integral`` (the paper's integral state on
+        ``phi_dot``, or the LQ tracker without it), ``q_phidot_integral``, ``q_phidot_output``,
+        ``r_phidot``, ``kf_phidot_rv``, ``integrate``, ``reduced_order`` (states of (14)) and
+        ``tilt_order`` (reduce the realisation (1), input and noise input together, unstable
+        modes kept, to this many states before the design; None designs on the full order).
+        Default: the paper's.
     error_band : float, optional
         Band (rad/s) over which the reduction error is reported; default a tenth of Nyquist.
 
@@ -117,7 +115,8 @@ def design_tilt_loop(tilt_model, *, integral=True, q_integral=4000.0, q_output=2
     -------
     TiltLoop
     """
-    if integral and abs(np.sum(tilt_model.B)) <= 1e-9 * np.sum(np.abs(tilt_model.B)):
+    o = options
+    if o.phidot_integral and abs(np.sum(tilt_model.B)) <= 1e-9 * np.sum(np.abs(tilt_model.B)):
         raise InputError("the tilt model has a zero at z = 1 (B(1) = 0, as identify holds it by default), so the "
                          "paper's integral state on phi_dot is the tilt angle again and cannot be controlled "
                          "(README, 'Controller design'); design without it (the derived preset) or fit the tilt "
@@ -125,22 +124,22 @@ def design_tilt_loop(tilt_model, *, integral=True, q_integral=4000.0, q_output=2
     rz = realize(tilt_model)
     A, B, C, J = rz.A, rz.B, rz.C, rz.J * np.sqrt(rz.Dv)
     T0 = tilt_model.Ts
-    if model_order is not None and model_order < A.shape[0]:
-        red = balanced_reduction(A, np.hstack((B, J)), C, np.zeros((1, 2)), model_order, Ts=T0, method="truncate")
+    if o.tilt_order is not None and o.tilt_order < A.shape[0]:
+        red = balanced_reduction(A, np.hstack((B, J)), C, np.zeros((1, 2)), o.tilt_order, Ts=T0, method="truncate")
         A, B, C, J = red.A, red.B[:, :1], red.C, red.B[:, 1:]
-    sv = lqg_servo(A, B, C, J, T0, integral=integral, q_integral=q_integral, q_output=q_output, r=r, kf_rv=kf_rv,
-                   Dv=1.0, integrate=integrate)
+    sv = lqg_servo(A, B, C, J, T0, integral=o.phidot_integral, q_integral=o.q_phidot_integral,
+                   q_output=o.q_phidot_output, r=o.r_phidot, kf_rv=o.kf_phidot_rv, Dv=1.0, integrate=o.integrate)
     if not sv.stable:
         raise InputError("LQR_phidot + KF_phidot do not stabilise the tilt model: check the model and weights")
-    red = balanced_reduction(sv.A_cl, sv.G_cl, sv.C_y, np.zeros((1, 1)), reduced_order, Ts=T0, method="matchdc")
+    red = balanced_reduction(sv.A_cl, sv.G_cl, sv.C_y, np.zeros((1, 1)), o.reduced_order, Ts=T0, method="matchdc")
     band = error_band or 0.1 * np.pi / T0
     err = reduction_error(sv.A_cl, sv.G_cl, sv.C_y, red, T0, band)
     return TiltLoop(A, B, C, J, sv, red, err, float(band), T0)
 
 
-def reduction_error(A, B, C, red, T0, band):
-    """Largest relative error of a reduced model against the full one on 1e-3 .. ``band`` rad/s."""
-    w = np.geomspace(1e-3, band, 200)
+def reduction_error(A, B, C, red: ReducedModel, T0: float, band: float) -> float:
+    """Largest relative error of a reduced model against the full one on :func:`error_band_grid`."""
+    w = error_band_grid(band)
     full = ss_freqresp(A, B, C, 0.0, w, T0)
     approx = ss_freqresp(red.A, red.B, red.C, red.D, w, T0)
     return float(np.max(np.abs(approx - full) / np.maximum(np.abs(full), 1e-12)))

@@ -96,9 +96,9 @@ def add_input_delay(Ad, Bd, d):
     return A, B
 
 
+# process-noise variance the stabiliser's filters add on every state, so that the Riccati
+# equation stays well posed for states the input channel does not reach (the delay line)
 INPUT_NOISE_FLOOR = 1e-9
-"""Process-noise variance the stabiliser's filters add on every state, so that the Riccati
-equation stays well posed for states the input channel does not reach (the delay line)."""
 
 
 def _input_noise(B, variance):

@@ -76,9 +76,9 @@ def _stable(p):
     return bool(np.all(np.abs(r) < 1.0))
 
 
+# process-noise variance lqg_controller's filter adds on every state: it keeps the Riccati
+# equation well posed for states the input channel does not reach (the delay of B)
 STATE_NOISE_FLOOR = 1e-12
-"""Process-noise variance :func:`lqg_controller`'s filter adds on every state: it keeps the
-Riccati equation well posed for states the input channel does not reach (the delay of ``B``)."""
 
 
 def lqg_controller(A, B, F=(1.0,), *, rho=1.0, q_input=1.0, r_meas=1.0, q_state=0.0):

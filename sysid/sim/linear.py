@@ -5,24 +5,25 @@ controller reads -- ``theta`` (mean encoder angle, wheel relative to body), ``th
 encoder difference over the last period divided by ``T0``) and ``phi_dot`` (the gyro behind its
 first-order low-pass) -- with the actuator delay of :class:`~sysid.sim.ExperimentConfig`.  It is
 the linear twin of :func:`sysid.sim.simulate` without noise and quantisation, used to check
-designed controllers on the true plant.
+designed controllers on the true plant (:meth:`sysid.design.Cascade.close_on`).
 """
 
 from __future__ import annotations
 
+import control
 import numpy as np
 from scipy import signal
 
+from ..design.closed_loop import PLANT_OUTPUTS
 from .controller import add_input_delay, planar_continuous
 from .robot import get_robot
 from .sensors import SensorParams
 
-__all__ = ["planar_measurement_model", "PLANAR_MEASUREMENTS"]
-
-PLANAR_MEASUREMENTS = ("theta", "theta_dot", "phi_dot")
+__all__ = ["planar_measurement_model"]
 
 
-def planar_measurement_model(robot, *, T0=0.005, delay=2, sensors=None):
+def planar_measurement_model(robot: str, *, T0: float = 0.005, delay: int = 2,
+                             sensors: SensorParams | None = None) -> control.StateSpace:
     """Linearised ``u -> [theta, theta_dot, phi_dot]`` of a simulated robot.
 
     Parameters
@@ -38,9 +39,9 @@ def planar_measurement_model(robot, *, T0=0.005, delay=2, sensors=None):
 
     Returns
     -------
-    A, B, C : ndarray
-        ``x(k+1) = A x(k) + B u(k)``, ``y(k) = C x(k)`` with ``y`` ordered as
-        :data:`PLANAR_MEASUREMENTS`; ``u`` in duty, angles in rad, rates in rad/s.
+    control.StateSpace
+        ``x(k+1) = A x(k) + B u(k)``, ``y(k) = C x(k)``: input ``u`` (duty), outputs
+        :data:`~sysid.design.closed_loop.PLANT_OUTPUTS` (angles in rad, rates in rad/s), ``dt = T0``.
     """
     sp = sensors or SensorParams()
     Ap, Bp = planar_continuous(get_robot(robot))
@@ -66,4 +67,5 @@ def planar_measurement_model(robot, *, T0=0.005, delay=2, sensors=None):
     C[0, 0], C[0, 1] = 1.0, -1.0
     C[1, 0], C[1, 1], C[1, -1] = 1 / T0, -1 / T0, -1 / T0
     C[2, :5] = c_gyro
-    return A, B, C
+    return control.ss(A, B, C, np.zeros((3, 1)), T0, inputs=["u"], outputs=list(PLANT_OUTPUTS),
+                      name=f"{robot}_linearised")
