@@ -21,14 +21,13 @@ Two classes:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field, replace
 from types import MappingProxyType
 
 import numpy as np
 
-from .errors import DataError
+from .errors import DataError, check_choice
 from .signals import DEFAULT_UNITS, EXPERIMENTS
-from .errors import check_choice
 
 __all__ = ["IOData", "Segment", "LogData", "Dataset"]
 
@@ -66,6 +65,7 @@ def _names(names, n, default, what):
     return names
 
 
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class IOData:
     """Input-output data of one or several experiments with a common sampling time.
 
@@ -82,6 +82,14 @@ class IOData:
     output_units, input_units : str or sequence of str, optional
     experiment_names : sequence of str, optional
 
+    Attributes
+    ----------
+    outputs, inputs : tuple of ndarray
+        The output matrices ``(N_i, ny)`` and input matrices ``(N_i, nu)``, one per experiment
+        (read-only copies).
+    Ts : float
+    output_names, input_names, output_units, input_units, experiment_names : tuple of str
+
     Raises
     ------
     DataError
@@ -89,27 +97,27 @@ class IOData:
         or of columns across experiments; NaN/Inf; Ts not positive.
     """
 
-    def __init__(
-        self,
-        *,
-        y,
-        u,
-        Ts,
-        output_names=None,
-        input_names=None,
-        output_units=None,
-        input_units=None,
-        experiment_names=None,
-    ):
+    y: InitVar[object]
+    u: InitVar[object]
+    Ts: float
+    output_names: tuple = None
+    input_names: tuple = None
+    output_units: tuple = None
+    input_units: tuple = None
+    experiment_names: tuple = None
+    outputs: tuple = field(init=False)
+    inputs: tuple = field(init=False)
+
+    def __post_init__(self, y, u):
         ys, us = _as_list(y), _as_list(u)
         if len(ys) != len(us):
             raise DataError(f"y has {len(ys)} experiment(s) but u has {len(us)}")
         if not ys:
             raise DataError("no experiments given (empty list)")
         try:
-            Ts = float(Ts)
+            Ts = float(self.Ts)
         except (TypeError, ValueError):
-            raise DataError(f"Ts must be a number of seconds, got {Ts!r}") from None
+            raise DataError(f"Ts must be a number of seconds, got {self.Ts!r}") from None
         if not Ts > 0 or not np.isfinite(Ts):
             raise DataError(f"Ts must be positive seconds, got {Ts}")
         Y = [_as_matrix(a, "y", i) for i, a in enumerate(ys)]
@@ -125,45 +133,31 @@ class IOData:
                     f"experiment {i} has {a.shape[1]} output and {b.shape[1]} input column(s); "
                     f"experiment 0 has {Y[0].shape[1]} and {U[0].shape[1]}"
                 )
-        self._y = tuple(Y)
-        self._u = tuple(U)
-        self._Ts = Ts
         ny, nu = Y[0].shape[1], U[0].shape[1]
-        self._output_names = _names(output_names, ny, "y", "output_names")
-        self._input_names = _names(input_names, nu, "u", "input_names")
-        self._output_units = _names(output_units, ny, "", "output_units") if output_units else ("",) * ny
-        self._input_units = _names(input_units, nu, "", "input_units") if input_units else ("",) * nu
+        experiment_names = self.experiment_names
         if experiment_names is None:
             experiment_names = tuple(f"exp{i + 1}" for i in range(len(Y)))
         experiment_names = tuple(experiment_names)
         if len(experiment_names) != len(Y):
             raise DataError(f"{len(experiment_names)} experiment names for {len(Y)} experiments")
-        self._experiment_names = experiment_names
+        for name, value in (
+            ("outputs", tuple(Y)),
+            ("inputs", tuple(U)),
+            ("Ts", Ts),
+            ("output_names", _names(self.output_names, ny, "y", "output_names")),
+            ("input_names", _names(self.input_names, nu, "u", "input_names")),
+            ("output_units", _names(self.output_units, ny, "", "output_units") if self.output_units else ("",) * ny),
+            ("input_units", _names(self.input_units, nu, "", "input_units") if self.input_units else ("",) * nu),
+            ("experiment_names", experiment_names),
+        ):
+            object.__setattr__(self, name, value)
 
-    # --- read-only views ---------------------------------------------------
-    Ts = property(lambda self: self._Ts, doc="Sampling interval, seconds.")
-    outputs = property(lambda self: self._y, doc="Tuple of output matrices (N_i, ny), one per experiment.")
-    inputs = property(lambda self: self._u, doc="Tuple of input matrices (N_i, nu), one per experiment.")
-    output_names = property(lambda self: self._output_names)
-    input_names = property(lambda self: self._input_names)
-    output_units = property(lambda self: self._output_units)
-    input_units = property(lambda self: self._input_units)
-    experiment_names = property(lambda self: self._experiment_names)
-    ny = property(lambda self: self._y[0].shape[1])
-    nu = property(lambda self: self._u[0].shape[1])
-    n_experiments = property(lambda self: len(self._y))
-    n_samples = property(lambda self: tuple(a.shape[0] for a in self._y), doc="Samples per experiment.")
+    # --- derived views ------------------------------------------------------
+    ny = property(lambda self: self.outputs[0].shape[1])
+    nu = property(lambda self: self.inputs[0].shape[1])
+    n_experiments = property(lambda self: len(self.outputs))
+    n_samples = property(lambda self: tuple(a.shape[0] for a in self.outputs), doc="Samples per experiment.")
     N = property(lambda self: sum(self.n_samples), doc="Total number of samples.")
-
-    @property
-    def y(self):
-        """Output matrix of a single-experiment dataset (N, ny)."""
-        return self._single(self._y, "y")
-
-    @property
-    def u(self):
-        """Input matrix of a single-experiment dataset (N, nu)."""
-        return self._single(self._u, "u")
 
     def _single(self, arrays, what):
         if len(arrays) != 1:
@@ -178,39 +172,23 @@ class IOData:
         return self._subset([index])
 
     def _subset(self, indices):
-        return IOData(
-            y=[self._y[i] for i in indices],
-            u=[self._u[i] for i in indices],
-            Ts=self._Ts,
-            output_names=self._output_names,
-            input_names=self._input_names,
-            output_units=self._output_units,
-            input_units=self._input_units,
-            experiment_names=[self._experiment_names[i] for i in indices],
-        )
+        return replace(self, y=[self.outputs[i] for i in indices], u=[self.inputs[i] for i in indices],
+                       experiment_names=[self.experiment_names[i] for i in indices])
 
     def detrend(self, type="constant"):  # noqa: A002 - the name scipy.signal.detrend uses
         """Remove each experiment's mean (``"constant"``) or straight line (``"linear"``) from every signal.
 
         Like MATLAB's ``detrend(data, 0)`` / ``detrend(data, 1)``; uses ``scipy.signal.detrend``.
         """
-        from scipy.signal import detrend as _detrend
+        from scipy.signal import detrend as _detrend  # here, not at the top: scipy.signal costs ~0.5 s
 
         check_choice("type", type, ("constant", "linear"))
-        return IOData(
-            y=[_detrend(a, axis=0, type=type) for a in self._y],
-            u=[_detrend(a, axis=0, type=type) for a in self._u],
-            Ts=self._Ts,
-            output_names=self._output_names,
-            input_names=self._input_names,
-            output_units=self._output_units,
-            input_units=self._input_units,
-            experiment_names=self._experiment_names,
-        )
+        return replace(self, y=[_detrend(a, axis=0, type=type) for a in self.outputs],
+                       u=[_detrend(a, axis=0, type=type) for a in self.inputs])
 
     def __iter__(self):
         """Iterate over experiments as (y, u) matrix pairs."""
-        return iter(zip(self._y, self._u))
+        return iter(zip(self.outputs, self.inputs))
 
     def merge(self, *others):
         """Return a dataset with the experiments of ``self`` and ``others`` (as MATLAB's ``merge``)."""
@@ -224,22 +202,23 @@ class IOData:
                 raise DataError(
                     f"cannot merge {o.input_names}->{o.output_names} into {self.input_names}->{self.output_names}"
                 )
-        return IOData(
-            y=[a for d in allsets for a in d._y],
-            u=[a for d in allsets for a in d._u],
-            Ts=self.Ts,
-            output_names=self.output_names,
-            input_names=self.input_names,
-            output_units=self.output_units,
-            input_units=self.input_units,
-            experiment_names=[n for d in allsets for n in d.experiment_names],
-        )
+        return replace(self, y=[a for d in allsets for a in d.outputs], u=[a for d in allsets for a in d.inputs],
+                       experiment_names=[n for d in allsets for n in d.experiment_names])
 
     def __repr__(self):
         return (
             f"IOData({', '.join(self.input_names)} -> {', '.join(self.output_names)}, "
             f"Ts={self.Ts:g} s, {self.n_experiments} experiment(s), N={self.N})"
         )
+
+
+# ``y`` and ``u`` are the constructor's arguments (InitVar) and, once built, the matrices of a
+# single-experiment dataset: set after the class is made, so that dataclass does not take these
+# properties for the arguments' defaults.
+IOData.y = property(lambda self: self._single(self.outputs, "y"),
+                    doc="Output matrix of a single-experiment dataset (N, ny).")
+IOData.u = property(lambda self: self._single(self.inputs, "u"),
+                    doc="Input matrix of a single-experiment dataset (N, nu).")
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ import sys
 import pytest
 
 from sysid.cli import identify_main, main
+from sysid.io.report import FileReport
 from conftest import make_log, row
 
 
@@ -29,6 +30,7 @@ def test_inspect_prints_table_and_writes_json(tmp_path, faulty_log, capsys):
     assert (f["kept"], f["missing_samples"], f["duplicates"], f["conflicts"]) == (396, 4, 1, 0)
     assert f["corrupt_lines"] == [{"line": 204, "reason": "stray bytes (character '\\x00')"}]
     assert [(s["start"], s["length"]) for s in f["segments"]] == [(0, 100), (103, 99), (203, 197)]
+    assert FileReport.from_dict(f).to_dict() == f  # ingest.json reads back
 
 
 def test_identify_writes_ingest_json(tmp_path, faulty_log, capsys):

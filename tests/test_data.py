@@ -56,3 +56,18 @@ def test_arrays_are_read_only_copies():
     assert d.y[0, 0] == 0
     with pytest.raises(ValueError):
         d.y[0, 0] = 2
+
+
+def test_subsets_detrending_and_merging_keep_every_field():
+    d = IOData(y=[np.arange(10.0), np.arange(20.0)], u=[np.ones((10, 2)), np.ones((20, 2))], Ts=0.01,
+               output_names="phi_dot", input_names=("u1", "u2"), output_units="rad/s", input_units=("duty", "duty"),
+               experiment_names=("a#0", "a#1"))
+    same = ("Ts", "output_names", "input_names", "output_units", "input_units")
+    for derived, names in ((d.experiment(1), ("a#1",)), (d.detrend("linear"), ("a#0", "a#1")),
+                           (d.merge(d.experiment(0)), ("a#0", "a#1", "a#0"))):
+        assert all(getattr(derived, f) == getattr(d, f) for f in same)
+        assert derived.experiment_names == names
+    np.testing.assert_allclose(d.detrend().outputs[1][:, 0], np.arange(20.0) - 9.5)
+    np.testing.assert_array_equal(d.merge(d).outputs[3], d.outputs[1])
+    with pytest.raises(DataError, match="cannot merge"):
+        d.merge(IOData(y=np.zeros(5), u=np.zeros(5), Ts=0.01))

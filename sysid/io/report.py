@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields
 
 from .parse import CorruptLine
 
@@ -128,34 +128,25 @@ class FileReport:
 
     @classmethod
     def from_dict(cls, d):
-        return cls(
-            path=d["path"],
-            format=d["format"],
-            encoding=d["encoding"],
-            experiment=d["experiment"],
-            Ts=d["Ts"],
-            rows=d["rows"],
-            kept=d["kept"],
-            missing_samples=d["missing_samples"],
-            duplicates=d["duplicates"],
-            conflict_lines=tuple(d["conflict_lines"]),
-            reordered=d["reordered"],
-            corrupt_lines=tuple(CorruptLine(c["line"], c["reason"], c.get("through")) for c in d["corrupt_lines"]),
-            outside_window=d["outside_window"],
-            filled_samples=d["filled_samples"],
-            segments=tuple(
-                SegmentInfo(s["start"], s["length"], s["used"], s["output_length"], s["t_start"])
-                for s in d["segments"]
-            ),
-            sampling=d["sampling"],
-            resampling=d["resampling"],
-            fill_method=d["fill_method"],
-            min_segment_s=d["min_segment_s"],
-            warnings=tuple(d["warnings"]),
-            metadata=d["metadata"],
-            counter_restarts=tuple(d.get("counter_restarts", ())),
-            ambiguous_jumps=tuple(d.get("ambiguous_jumps", ())),
-        )
+        """Inverse of :meth:`to_dict` (an ``ingest.json`` entry); the counts it derives
+        (``conflicts``, ``used_samples``) are not read, and a field with a default may be missing."""
+        values = {}
+        for f in fields(cls):
+            if f.name not in d and (f.default is not MISSING or f.default_factory is not MISSING):
+                continue
+            v = d[f.name]
+            if f.name in _ENTRIES:
+                v = tuple(_ENTRIES[f.name](x) for x in v)
+            elif isinstance(v, list):
+                v = tuple(v)
+            values[f.name] = v
+        return cls(**values)
+
+
+_ENTRIES = {  # the lists of FileReport.to_dict whose entries are objects
+    "corrupt_lines": lambda c: CorruptLine(c["line"], c["reason"], c.get("through")),
+    "segments": lambda s: SegmentInfo(**{f.name: s[f.name] for f in fields(SegmentInfo)}),
+}
 
 
 @dataclass(frozen=True)
