@@ -17,7 +17,6 @@ import numpy as np
 
 from . import __version__
 from .design import PRESETS, CascadeOptions, design_cascade
-from .design.cascade import nominal_closed_loop
 from .errors import InputError
 from .estimate.spec import FOCUS, INITIAL, OFFSETS
 from .identify import DETREND, IdentifyOptions, identify, validate_models
@@ -278,35 +277,8 @@ def _design_into(models, levels, args, files, out):
     except InputError as exc:
         print(f"design: not possible with these models ({exc})", file=out)
         return
-    o = cas.options
-    print(f"controller design (preset {cas.preset}; theta_dot plant '{o.thetadot_plant}', "
-          f"{'with' if o.phidot_integral else 'no'} integral state on phi_dot):", file=out)
-    law = (f"K_phidot_i = {cas.tilt.K_i:.4g}" if cas.tilt.integral else f"K_phidot_r = {cas.tilt.K_r:.4g}")
-    print(f"  LQR_phidot: {law}, |K_phidot| = {float(abs(cas.tilt.K).max()):.4g}; "
-          f"LQR_thetadot: K_thetadot_i = {cas.K_thetadot_i:.4g}, |K_thetadot| = {float(abs(cas.K_thetadot).max()):.4g}",
-          file=out)
-    print(f"  PID_theta: Kp = {o.pid_kp:.4g}, Ki = {o.pid_ki:.4g}, Kd = {o.pid_kd:.4g}"
-          + (f"; PI_psi: Kp = {o.pi_psi_kp:.4g}, Ki = {o.pi_psi_ki:.4g}" if cas.has_yaw else ""), file=out)
-    if o.thetadot_plant == "bj":
-        red = (f"reduced phi_dot loop (14): {cas.tilt.reduced.order} states, largest relative error "
-               f"{cas.tilt.reduction_error:.3g} below {cas.tilt.error_band:.3g} rad/s")
-    else:
-        red = "the theta_dot plant holds the whole phi_dot loop (no reduction (14))"
-    print(f"  theta_dot loop bandwidth {cas.thetadot_bandwidth():.3g} rad/s; {red}", file=out)
-    for name, poles in cas.closed_loop_poles().items():
-        print(f"  {name}: largest pole modulus {abs(poles).max():.6f}", file=out)
-    A_cl, _, _ = nominal_closed_loop(cas, models)
-    rho = float(np.abs(np.linalg.eigvals(A_cl)).max())
-    print(f"  whole forward-backward loop on the identified models: largest pole modulus {rho:.6f}"
-          + ("" if rho < 1 else "  (NOT STABLE)"), file=out)
-    for note in cas.notes:
-        print(f"  note: {note}", file=out)
-    if rho >= 1:
-        print(f"  caution: preset '{cas.preset}' does not stabilise the cascade on these models; "
-              "see the README ('Controller design') for why", file=out)
-    doc = cas.to_dict()
-    doc["nominal_forward_loop_max_pole_modulus"] = rho
-    files["controller.json"] = files["controller.mat"] = doc
+    print(cas.summary(), file=out)
+    files["controller.json"] = files["controller.mat"] = cas.to_dict()
 
 
 def _cmd_design(args, out):
