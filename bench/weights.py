@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import sysid  # noqa: E402
-from sysid.identify import _SIGNALS, UncertaintyOptions, model_weights  # noqa: E402
+from sysid.weights import UncertaintyOptions, model_weights  # noqa: E402
 from sysid.models.frequency import poly_response, tf_response  # noqa: E402
 from sysid.uncertainty import fit_weight, model_error_model, nominal_response, uncertainty  # noqa: E402
 
@@ -89,7 +89,7 @@ def fit_table(weights, Ts, repeat, reference):
     print(f"{'model':<11} {'ord':>3} {'domain':<10} {'new ms':>8} {'new med':>8} {'new max':>8} "
           f"{'old ms':>8} {'old med':>8} {'old max':>8}")
     total_new = total_old = 0.0
-    for key, (w, _, _) in weights.items():
+    for key, w in weights.items():
         om, env = w.frequencies, w.envelope
         for order in (1, 2, 3):
             for domain in ("continuous", "discrete"):
@@ -112,18 +112,16 @@ def structure_table(ident, ds, weights):
     print(f"\n{'model':<11} {'MEM ms':>7} {'na':>3} {'fir':>4} {'pass':>4} {'params':>6} {'N':>6} "
           f"{'var med':>9} {'struct med':>10} {'struct>var':>10}")
     for f in ident.fitted:
-        ins, outp, kind = _SIGNALS[f.key]
-        d = ds.select(inputs=ins, outputs=outp, experiment=kind)
+        d = f.row.select(ds)
         if ident.options.detrend != "none":
             d = d.detrend(ident.options.detrend)
         try:
             mem, t = timed(lambda: model_error_model(f.result, d))
         except sysid.InputError as exc:
-            print(f"{f.key:<11} skipped: {exc}")
+            print(f"{f.row.key:<11} skipped: {exc}")
             continue
-        keys = ("psi_theta1", "psi_theta2") if f.key == "psi" else (f.key,)
-        for key in keys:
-            p = weights[key][0].parts()
+        for key in f.row.entries:
+            p = weights[key].parts()
             print(f"{key:<11} {1e3 * t:>7.0f} {mem.na:>3} {mem.n_fir:>4} {mem.n_rep:>4} {mem.n_parameters:>6} "
                   f"{mem.n_samples:>6} {p.variance_median:>9.3g} {p.structure_median:>10.3g} "
                   f"{100 * p.structure_dominates:>9.0f}%")

@@ -4,7 +4,7 @@ For each of ``--draws`` random plants of the classes in :mod:`sysid.sim.plants`,
 closed-loop logs are simulated (cut at random link gaps), the model is fitted as ``identify``
 fits it (tilt: ARMAX(7, 7, 7, 3) with the zero at z = 1 held; wheel: BJ(3, 3, 3, 7, 1)), refitted
 on each log alone, and its input-multiplicative weight derived as ``identify`` derives it
-(:func:`sysid.identify.model_weights`'s rule with its default options: sampled parameters,
+(:func:`sysid.weights.model_weights`'s rule with its default options: sampled parameters,
 per-log refits and the model error model of the residuals; ``--variance-only`` leaves the last
 out).  The true relative error ``|G_true - G0| / |G0|`` is then
 compared with ``|W|`` on a log grid from 0.5 rad/s to 0.8 Nyquist.
@@ -24,7 +24,7 @@ import argparse
 import numpy as np
 
 import sysid
-from sysid.identify import UncertaintyOptions
+from sysid.weights import UncertaintyOptions
 from sysid.sim.plants import random_tilt_plant, random_wheel_plant
 from sysid.uncertainty import model_error_model, nominal_response, uncertainty
 

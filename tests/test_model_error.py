@@ -186,11 +186,11 @@ def test_real_motor_models_get_their_structural_error():
     schema = Path(__file__).resolve().parents[1] / "data" / "schemas" / "minisegway_drive.toml"
     ds = sysid.read_logs([real_log("LOG028.csv")], schema=schema)
     ident = sysid.identify(ds)
-    from sysid.identify import UncertaintyOptions, model_weights
+    from sysid.weights import UncertaintyOptions, model_weights
 
     weights = model_weights(ident, ds, options=UncertaintyOptions(n_samples=50))
     for key in ("theta1_u1", "theta2_u2"):
-        w = weights[key][0]
+        w = weights[key]
         p = w.parts()
         assert p.structure_median > 5 * p.variance_median and p.structure_dominates > 0.9, p
         np.testing.assert_allclose(w.envelope, w.variance_envelope + w.structure_envelope)

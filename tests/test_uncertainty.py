@@ -180,7 +180,7 @@ def test_identify_writes_uncertainty_json(tmp_path, capsys):
 
 
 def test_segments_of_a_single_log_are_refitted(tmp_path):
-    from sysid.identify import UncertaintyOptions, model_weights
+    from sysid.weights import UncertaintyOptions, model_weights
 
     res = simulate(ExperimentConfig(seconds=40), seed=22)
     lines = res.lines[:4000] + res.lines[4010:]  # 10 packets lost: two segments of 20 s
@@ -190,12 +190,11 @@ def test_segments_of_a_single_log_are_refitted(tmp_path):
     assert len(ds.segments("balance")) == 2
     ident = sysid.identify(ds)
     weights = model_weights(ident, ds, options=UncertaintyOptions(n_samples=50))
-    assert weights["tilt"][2] == 2 and weights["wheel"][2] == 2
-    assert weights["tilt"][0].n_refits == 2
+    assert weights["tilt"].n_refits == 2 and weights["wheel"].n_refits == 2
     # structure=False: the variance part alone, the same one
     plain = model_weights(ident, ds, options=UncertaintyOptions(n_samples=50, structure=False))
-    for key, (w, _, _) in plain.items():
+    for key, w in plain.items():
         assert w.structure is None and w.structure_envelope is None
-        np.testing.assert_allclose(w.envelope, weights[key][0].variance_envelope)
+        np.testing.assert_allclose(w.envelope, weights[key].variance_envelope)
     with pytest.raises(sysid.OptionError, match="error_criterion"):
         UncertaintyOptions(error_criterion="hqc")
