@@ -1,14 +1,20 @@
 """CLI contract: exit codes, one-line errors, no partial output, ingest.json layout."""
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
+import sysid.cli as cli
+from helpers import make_log, row
 from sysid.cli import identify_main, main
 from sysid.io.report import FileReport
-from conftest import make_log, row
+
+DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 @pytest.fixture
@@ -35,8 +41,28 @@ def test_inspect_prints_table_and_writes_json(tmp_path, faulty_log, capsys):
 
 def test_identify_writes_ingest_json(tmp_path, faulty_log, capsys):
     out = tmp_path / "o"
-    assert identify_main([str(faulty_log), "--min-segment", "0.1", "--out", str(out)]) == 0
-    assert json.loads((out / "ingest.json").read_text())["files"][0]["path"] == str(faulty_log)
+    assert identify_main([str(faulty_log), "--min-segment", "0.1", "--out", str(out), "--no-uncertainty",
+                          "--no-design"]) == 0
+    assert main(["inspect", str(faulty_log), "--min-segment", "0.1", "--out", str(tmp_path / "i")]) == 0
+    ingest = json.loads((out / "ingest.json").read_text())
+    assert ingest == json.loads((tmp_path / "i" / "ingest.json").read_text())  # identify's is inspect's
+    assert ingest["files"][0]["path"] == str(faulty_log) and ingest["files"][0]["used_samples"] == 396
+    doc = json.loads((out / "models.json").read_text())
+    assert set(doc["models"]) == {"tilt", "wheel", "motor"} and doc["skipped"] == [{"model": "yaw",
+                                                                                      "reason": "no yaw logs"}]
+    # the signal levels: standard deviations of each segment's deviations from its mean, pooled
+    k = np.delete(np.arange(400), [100, 101, 102, 202])  # lost: 100-102 and the corrupt line's sample
+    segments = (k[k < 100], k[(k > 102) & (k < 202)], k[k > 202])
+
+    def level(signal):
+        return np.std(np.concatenate([signal(s) - np.mean(signal(s)) for s in segments]))
+
+    levels = doc["signal_levels"]
+    assert levels["u"] == pytest.approx(level(lambda k: (np.sin(0.1 * k) + np.cos(0.1 * k)) / 2), rel=1e-4)
+    assert levels["phi_dot"] == pytest.approx(level(lambda k: np.sin(0.05 * k)), rel=1e-4)
+    assert levels["theta_dot"] == pytest.approx(level(lambda k: (0.01 * k + 0.02 * k) / 2), rel=1e-4)
+    assert {f.name for f in tmp_path.iterdir()} == {"f.csv", "o", "i"}
+    assert sorted(p.name for p in out.iterdir()) == [".sysid-results", "ingest.json", "models.json", "models.mat"]
 
 
 @pytest.mark.parametrize("content", [b"", b"\x00\x01\x02" * 100, b"# Ts: 0.005\n# experiment: balance\na,b\n1,2\n"])
@@ -66,8 +92,6 @@ def test_console_script_has_no_traceback(tmp_path):
 
 
 def test_unusable_out_is_a_usage_error_before_any_work(tmp_path, faulty_log, capsys, monkeypatch):
-    import sysid.cli as cli
-
     def no_work(args):  # the logs must not even be read
         raise AssertionError("ingest ran before --out was checked")
 
@@ -85,8 +109,6 @@ def test_unusable_out_is_a_usage_error_before_any_work(tmp_path, faulty_log, cap
 
 
 def test_ctrl_c_ends_with_one_line_and_exit_130(tmp_path, faulty_log, capsys, monkeypatch):
-    import sysid.cli as cli
-
     def interrupted(args):
         raise KeyboardInterrupt
 
@@ -98,8 +120,6 @@ def test_ctrl_c_ends_with_one_line_and_exit_130(tmp_path, faulty_log, capsys, mo
 
 def test_the_same_log_given_twice_is_refused(tmp_path, faulty_log, capsys):
     """Read twice it would double N and shrink every standard error by sqrt(2): exit 2, the file named."""
-    import os
-
     os.symlink(faulty_log, tmp_path / "alias.csv")
     for second in (str(faulty_log), str(tmp_path / "alias.csv")):
         assert main(["inspect", str(faulty_log), second]) == 2
@@ -219,8 +239,6 @@ def _not_a_models_json(tmp_path):
 @pytest.mark.parametrize("command", ["validate", "design"])
 def test_a_models_argument_that_is_not_a_models_json_is_bad_input(tmp_path, faulty_log, capsys, monkeypatch,
                                                                   command):
-    import sysid.cli as cli
-
     def no_work(*args):
         raise AssertionError("work started before the models argument was checked")
 
@@ -260,9 +278,7 @@ def test_a_log_of_implausible_magnitude_is_bad_input(tmp_path, capsys, factor):
 
 def test_too_short_logs_of_one_experiment_are_named_beside_good_ones(tmp_path, capsys):
     """A too-short balance log next to a good yaw log was skipped as 'no balance logs'."""
-    from pathlib import Path
-
-    yaw = Path(__file__).parents[1] / "data" / "nxtway_gs_yaw_seed3.csv"
+    yaw = DATA / "nxtway_gs_yaw_seed3.csv"
     short = make_log(tmp_path / "s.csv", [row(k, k) for k in range(50)])
     out = tmp_path / "o"
     assert identify_main([str(yaw), str(short), "--out", str(out), "--no-uncertainty"]) == 0

@@ -2,15 +2,20 @@
 on stderr and exit 130 (0 if the run had already finished), never a traceback; an interrupted run
 leaves no --out folder and no staging sibling."""
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
+import types
 from importlib.metadata import entry_points
 from pathlib import Path
 
 import pytest
+
+import sysid.cli as cli
+from helpers import make_log, row
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_LOGS = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "data").glob("*.csv"))
@@ -88,7 +93,8 @@ def test_ctrl_c_once_the_results_are_written(tmp_path):
         assert code == 130
         assert err.count("\n") == 1 and err.startswith("interrupted: ") and "already been written" in err, err
         assert "nothing written" not in err
-    assert (out / "ingest.json").is_file() and [p.name for p in tmp_path.iterdir()] == ["res"]
+    assert [f["path"] for f in json.loads((out / "ingest.json").read_text())["files"]] == SAMPLE_LOGS
+    assert [p.name for p in tmp_path.iterdir()] == ["res"]
 
 
 def test_console_scripts_pass_exit_codes_through(tmp_path):
@@ -116,7 +122,7 @@ def test_the_lazy_package_exports_every_name():
     name is imported first (as ``from sysid.identify import ...`` does)."""
     code = """if True:
         import sys
-        from sysid.identify import load_signal_levels
+        from sysid.identify import IdentifyOptions
         import sysid
         assert 'numpy' in sys.modules
         assert callable(sysid.identify) and sysid.identify.__module__ == 'sysid.identify'
@@ -143,9 +149,6 @@ def test_the_lazy_package_exports_every_name():
 def test_an_interruption_after_the_move_into_place_says_the_results_are_written(tmp_path, capsys, monkeypatch):
     """write_results defers Ctrl-C while it moves the folder into place; surfacing right after, the
     interruption must not claim that nothing was written."""
-    import sysid.cli as cli
-    from conftest import make_log, row
-
     real = cli.write_results
 
     def interrupted_after_the_move(*args, **kwargs):
@@ -157,7 +160,8 @@ def test_an_interruption_after_the_move_into_place_says_the_results_are_written(
     out = tmp_path / "o"
     assert cli.main(["inspect", str(log), "--out", str(out)]) == 130
     assert capsys.readouterr().err == f"interrupted: 1 file(s) had already been written (to {out})\n"
-    assert (out / "ingest.json").is_file()
+    (written,) = json.loads((out / "ingest.json").read_text())["files"]
+    assert written["path"] == str(log) and written["kept"] == 400
     monkeypatch.setattr(cli, "write_results", real)
     assert cli.main(["inspect", str(log), "--out", str(out)]) == 0  # the record is per command
     assert capsys.readouterr().err == ""
@@ -236,11 +240,6 @@ def test_a_second_ctrl_c_ends_a_command_that_lost_the_first():
 
 def test_a_ctrl_c_turned_into_another_error_is_an_interruption(tmp_path, capsys, monkeypatch):
     """An extension module interrupted while it is imported raises ImportError, not KeyboardInterrupt."""
-    import types
-
-    import sysid.cli as cli
-    from conftest import make_log, row
-
     def interrupted_import(args):
         raise ImportError("PyCapsule_Import could not import module 'datetime'")
 
