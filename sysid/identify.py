@@ -33,12 +33,9 @@ from .io.models_json import models_document
 from .model_table import MODEL_TABLE, ModelRow
 from .validate import compare, resid
 
-# Moved to their own modules (issue 12); imported from here by files of others until they import
-# them from sysid: tests/test_closed_loop_robots.py (load_signal_levels), tests/test_uncertainty.py,
-# tests/test_model_error.py, bench/weights.py, bench/weights_coverage.py (UncertaintyOptions,
-# model_weights).  Not part of this module's API: remove once they have moved.
-from .io.models_json import load_signal_levels  # noqa: F401, E402
-from .weights import UncertaintyOptions, model_weights  # noqa: F401, E402
+# Moved to sysid.io.models_json (issue 12); tests/test_closed_loop_robots.py still imports it from
+# here.  Not part of this module's API: remove once it imports it from sysid.
+from .io.models_json import load_signal_levels  # noqa: F401
 
 __all__ = ["IdentifyOptions", "Identification", "FittedModel", "Skipped", "identify", "signal_levels",
            "validate_models", "Validation", "ModelValidation", "SkippedValidation", "DETREND"]
