@@ -58,6 +58,7 @@ _EXPORTS = {
     "UncertaintyOptions": ".weights",
     "design_cascade": ".design",
     "CascadeOptions": ".design",
+    "plot_uncertainty": ".report",
     "InputError": ".errors",
     "LogFormatError": ".errors",
     "SchemaError": ".errors",
@@ -76,6 +77,7 @@ if TYPE_CHECKING:  # what static tools see: the eager imports
     from .io import IngestReport, ReadOptions, load_schema, read_log, read_logs
     from .io.models_json import load_models, load_models_from_identification, load_signal_levels
     from .models import PolynomialModel, ProcessModel
+    from .report import plot_uncertainty
     from .validate import compare, resid, select_order
     from .weights import UncertaintyOptions, model_weights
 del TYPE_CHECKING
