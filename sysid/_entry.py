@@ -101,7 +101,7 @@ def _unraisable(unraisable, _default=sys.unraisablehook):
         if _state["phase"] == _STOPPING:
             _state["phase"] = _RUN  # (a Ctrl-C of the user's raises it too)
             try:  # from another thread: a signal raised here would be handled here, in the callback
-                import threading
+                import threading  # here, not at the top: 2.5 ms before the handler is installed
 
                 timer = threading.Timer(0.01, os.kill, (os.getpid(), signal.SIGINT))
                 timer.daemon = True

@@ -396,10 +396,17 @@ def _add_simulate_args(p):
     p.add_argument("--out", default=".", metavar="DIR", help="output folder (default .)")
 
 
+RESULTS_DIR = "sysid-out"  # the default --out of identify and design
+
+
+def _add_results_out(p):
+    p.add_argument("--out", default=RESULTS_DIR, metavar="DIR", help=f"output folder (default {RESULTS_DIR})")
+
+
 def _identify_parser(p):
     _add_ingest_args(p)
     _add_fit_args(p)
-    p.add_argument("--out", default="sysid-out", metavar="DIR", help="output folder (default sysid-out)")
+    _add_results_out(p)
     p.set_defaults(func=_cmd_identify)
 
 
@@ -415,7 +422,7 @@ def build_parser():
     p = sub.add_parser("design", help="design the cascade controller from a models.json")
     p.add_argument("models", help="models.json written by identify")
     _add_design_args(p)
-    p.add_argument("--out", default="sysid-out", metavar="DIR", help="output folder (default sysid-out)")
+    _add_results_out(p)
     p.set_defaults(func=_cmd_design)
     p = sub.add_parser("validate", help="fit %% and residual tests of saved models on (new) logs")
     p.add_argument("models", help="models.json written by identify")
