@@ -16,7 +16,6 @@ import pytest
 import sysid
 from sysid.cli import identify_main, main
 from sysid.design import Cascade, design_cascade
-from sysid.identify import load_signal_levels
 from sysid.sim import ROBOTS, SAMPLE_FAULTS, ExperimentConfig, RobotFell, SensorParams, simulate
 from sysid.sim.linear import planar_measurement_model
 
@@ -48,7 +47,7 @@ def designed(request, tmp_path_factory):
     assert identify_main([*map(str, logs), "--out", str(out), "--no-uncertainty"]) == 0
     doc = json.loads((out / "controller.json").read_text())
     # reproducible from models.json alone: the same controller
-    cas = design_cascade(sysid.load_models(out / "models.json"), levels=load_signal_levels(out / "models.json"))
+    cas = design_cascade(sysid.load_models(out / "models.json"), levels=sysid.load_signal_levels(out / "models.json"))
     np.testing.assert_allclose(np.array(doc["state_space"]["A"]), cas.state_space()[0], rtol=1e-9, atol=1e-12)
     assert doc["preset"] == "derived"
     assert doc["state_space"]["states"] == list(cas.controller().state_names)

@@ -35,7 +35,7 @@ from .servo import Servo
 from .tilt import TiltLoop
 from .yaw import YawFilter, design_yaw_filter
 
-__all__ = ["Cascade", "design_cascade", "nominal_closed_loop"]
+__all__ = ["Cascade", "design_cascade"]
 
 
 @dataclass(frozen=True)
@@ -250,13 +250,3 @@ def design_cascade(models: dict, *, preset: str = "derived", options: CascadeOpt
     else:
         notes.append("no yaw models (no yaw logs): the forward-backward cascade alone; u_t = 0 (u1 = u2)")
     return Cascade(T0, o, preset, given, loops.tilt, loops.plant, loops.thetadot, yaw, tuple(notes), how)
-
-
-def nominal_closed_loop(cascade: Cascade, models: dict):
-    """``(A, B, C)`` of the nominal loop ``r_theta -> theta`` on ``models``.
-
-    Kept only for ``sysid/cli.py`` until it prints :meth:`Cascade.summary` (which holds the
-    nominal loop, :attr:`Cascade.nominal_loop`); remove it then.
-    """
-    loop = cascade.close_on(forward_plant(models, cascade.options.thetadot_plant))
-    return loop.A, loop.B, loop.C[:1]
