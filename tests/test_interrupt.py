@@ -195,11 +195,14 @@ FAKE_CLI = """if True:
             return report()
 
     def swallowed(argv):  # a library that catches what the interrupt was turned into
-        print("ready", flush=True)
-        t0 = time.monotonic()
+        t0, ready = time.monotonic(), False
         while time.monotonic() - t0 < 5:
-            try:
-                time.sleep(0.01)
+            try:  # "ready" inside: the first Ctrl-C, sent after it, is raised in here
+                if not ready:
+                    ready = True
+                    print("ready", flush=True)
+                while time.monotonic() - t0 < 5:
+                    time.sleep(0.01)
             except KeyboardInterrupt:
                 pass
         return 0
@@ -224,11 +227,11 @@ def test_a_second_ctrl_c_ends_a_command_that_lost_the_first():
     try:
         assert p.stdout.readline() == "ready\n"
         p.send_signal(signal.SIGINT)
-        time.sleep(0.2)
-        p.send_signal(signal.SIGINT)  # while the first unwinds: ignored
-        time.sleep(0.5)
+        time.sleep(0.05)
+        p.send_signal(signal.SIGINT)  # while the first unwinds: ignored (0.95 s to spare under load)
+        time.sleep(0.3)
         assert p.poll() is None
-        time.sleep(0.6)
+        time.sleep(1.0)
         p.send_signal(signal.SIGINT)  # more than a second later: the first was lost
         out, err = p.communicate(timeout=3)
     finally:
