@@ -180,7 +180,7 @@ def simulate(config=None, *, seed=0, stabilizer=None, controller=None, reference
         Defaults to :func:`~sysid.sim.controller.design_stabilizer` for the robot.
     controller : object with ``step(measurements) -> (u1, u2)``, optional
         Replaces the stabiliser, e.g. a designed
-        :class:`~sysid.design.cascade.CascadeController`.  It receives, every period,
+        :class:`~sysid.design.CascadeController`.  It receives, every period,
         ``[r_theta, r_psi, theta, theta_dot, phi_dot, psi_dot, theta1_dot, theta2_dot]`` with
         ``theta`` the mean encoder angle (wheel relative to body, from the start) and the rates as
         logged; the excitation is added to its output as to the stabiliser's.
