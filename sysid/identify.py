@@ -33,10 +33,6 @@ from .io.models_json import models_document
 from .model_table import MODEL_TABLE, ModelRow
 from .validate import compare, resid
 
-# Moved to sysid.io.models_json (issue 12); tests/test_closed_loop_robots.py still imports it from
-# here.  Not part of this module's API: remove once it imports it from sysid.
-from .io.models_json import load_signal_levels  # noqa: F401
-
 __all__ = ["IdentifyOptions", "Identification", "FittedModel", "Skipped", "identify", "signal_levels",
            "validate_models", "Validation", "ModelValidation", "SkippedValidation", "DETREND"]
 
