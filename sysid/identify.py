@@ -204,7 +204,7 @@ def _fit(row, dataset, o):
     """Fit and validate the model of ``row``; a bad input names the model and its files."""
     data = row.select(dataset)
     files = _files(dataset, row.experiment)
-    fit = row.fit(o)
+    fit = row.fitter(o)
     try:
         _check_signals(data)  # on the logged values: detrended, a constant would read as 0
         result = fit(data if o.detrend == "none" else data.detrend(o.detrend))

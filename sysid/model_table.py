@@ -69,8 +69,8 @@ class ModelRow:
     experiment : {"balance", "yaw"}
         The logs it is fitted on.
     structure : {"armax", "bj", "process"}
-    fit : callable
-        ``fit(options)`` with :class:`~sysid.identify.IdentifyOptions` gives the fitting function
+    fitter : callable
+        ``fitter(options)`` with :class:`~sysid.identify.IdentifyOptions` gives the fitting function
         ``f(data, *, pem=options.pem)`` (polynomial structures also take ``theta0``, a start).
     group : str or None
         The object of models.json's ``models`` (and uncertainty.json's) that holds its entries;
@@ -85,7 +85,7 @@ class ModelRow:
     output: str
     experiment: str
     structure: str
-    fit: Callable
+    fitter: Callable
     group: str | None
     entries: tuple
 
