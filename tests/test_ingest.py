@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sysid import InputError, LogFormatError, OptionError, ReadOptions, read_log, read_logs
-from conftest import HEADER, make_log, row
+from helpers import HEADER, make_log, row
 
 OPT = ReadOptions(min_segment_s=0.0)
 
@@ -244,8 +244,6 @@ def test_a_file_that_ends_its_lines_with_cr_throughout_is_read(tmp_path):
 def test_rfc4180_quoted_fields_are_read_as_the_plain_log(tmp_path):
     """Spreadsheet exports quote every field (header included): the same numbers as unquoted; a
     quoted field holding a comma is one corrupt line, not two numbers."""
-    from conftest import HEADER
-
     plain = [row(k, k) for k in range(300)]
     quoted = [",".join(f'"{f}"' for f in ln.split(",")) for ln in plain]
     quoted[40] = '"4,0"' + quoted[40][len('"40"'):]  # the counter field with a comma inside its quotes

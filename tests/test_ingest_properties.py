@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from sysid import ReadOptions, read_log
-from conftest import make_log, row
+from helpers import make_log, row
 
 GARBAGE = [
     lambda s, k: f"{s},{k * 0.005:.6f},1,2",  # too few fields

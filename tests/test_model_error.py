@@ -22,7 +22,7 @@ from sysid.sim.generators import closed_loop_poly, prbs
 from sysid.uncertainty import (ModelErrorModel, model_error_model, nominal_response, structural_envelope,
                                uncertainty)
 
-from conftest import real_log
+from helpers import real_log
 
 TS = 0.005
 K, T1, T2 = 1.5, 0.05, 0.01

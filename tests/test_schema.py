@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sysid import ReadOptions, SchemaError, load_schema, read_log, read_logs
-from conftest import real_log
+from helpers import real_log
 
 SCHEMAS = Path(__file__).resolve().parents[1] / "data" / "schemas"
 

@@ -61,6 +61,11 @@ class CorruptLine:
             d["through"] = self.last
         return d
 
+    @classmethod
+    def from_dict(cls, d):
+        """The entry of :meth:`to_dict` (ingest.json's ``corrupt_lines``) back."""
+        return cls(d["line"], d["reason"], d.get("through"))
+
 
 def merge_runs(corrupt):
     """``corrupt`` sorted by line, consecutive lines with the same reason as one entry."""

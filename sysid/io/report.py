@@ -144,7 +144,7 @@ class FileReport:
 
 
 _ENTRIES = {  # the lists of FileReport.to_dict whose entries are objects
-    "corrupt_lines": lambda c: CorruptLine(c["line"], c["reason"], c.get("through")),
+    "corrupt_lines": CorruptLine.from_dict,
     "segments": lambda s: SegmentInfo(**{f.name: s[f.name] for f in fields(SegmentInfo)}),
 }
 
