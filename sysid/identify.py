@@ -23,12 +23,14 @@ its reader are :mod:`sysid.io.models_json`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
 from .errors import DataError, InputError, check_choice
-from .estimate import PEMOptions, ProcessResult
+from .data import IOData
+from .estimate import PEMOptions, PEMResult, ProcessResult
 from .io.models_json import models_document
 from .model_table import MODEL_TABLE, ModelRow
 from .validate import compare, resid
@@ -72,9 +74,9 @@ class IdentifyOptions:
 
     armax: tuple = (7, 7, 7, 3)
     bj: tuple = (3, 3, 3, 7, 1)
-    yaw_delay: object = 0.0
+    yaw_delay: float | str = 0.0
     tilt_zero_at_one: bool = True
-    motor_delay: object = "estimate"
+    motor_delay: float | str = "estimate"
     detrend: str = "none"
     pem: PEMOptions = field(default_factory=lambda: PEMOptions(offsets="estimate"))
 
@@ -95,12 +97,12 @@ class FittedModel:
     """One identified model with its validation on the estimation data."""
 
     row: ModelRow
-    result: object
+    result: PEMResult | ProcessResult
     fit_1step: float
     fit_sim: float | None
     verdict: str
     files: tuple
-    refit: object = None  # the fitting function for refits on single logs (warm-started from ``result``)
+    refit: Callable[[IOData], PEMResult | ProcessResult] | None = None  # refits on single logs (warm-started from ``result``)
 
     @property
     def key(self):

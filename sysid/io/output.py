@@ -1,4 +1,4 @@
-"""Writing result files: JSON, all or nothing.
+"""Writing result files (JSON, MATLAB .mat, PNG figures, text), all or nothing.
 
 A result folder (``identify``, ``inspect``) is written as a whole: every file goes into a
 temporary sibling folder, which is moved into place at the end; a folder that holds an earlier
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, check_choice
 
 __all__ = ["write_results", "check_out_dir", "to_jsonable", "to_matlab", "MARKER", "MODES"]
 
@@ -220,8 +220,6 @@ def write_results(out_dir, files, *, mode="replace"):
     list of Path
         The written files (their final paths).
     """
-    from ..errors import check_choice
-
     check_choice("mode", mode, MODES)
     out_dir = _target(out_dir)
     check_out_dir(out_dir, mode=mode)

@@ -31,6 +31,9 @@ from scipy import signal
 
 from ..data import IOData
 from ..errors import InputError
+from ..estimate import PolySpec, engine
+from ..estimate.polyfit import offset_flags
+from .excitation import prbs
 from .generators import Truth, characteristic_polynomial, closed_loop_poly, lqg_controller
 
 __all__ = ["PlantDraw", "random_tilt_plant", "random_wheel_plant", "zoh_polynomials"]
@@ -148,9 +151,6 @@ class PlantDraw:
             ``N (V_hat - V_true) / V_true``: at or below 0 when the fit reached the global
             minimum (which lies about ``-p`` below the truth for a correct structure).
         """
-        from ..estimate import PolySpec, engine
-        from ..estimate.polyfit import offset_flags
-
         t = self.truth
         segs = [(y[:, 0], u[:, 0]) for y, u in zip(data.outputs, data.inputs)]
         spec = result.spec
@@ -208,8 +208,6 @@ def _stabilising_lqg(A, B, F, *, rho, margin=0.9995):
 def _noise_for_snr(A, B, C, D, F, controller, r_amplitude, r_band, snr, seed):
     """Innovation standard deviation for which the closed-loop output's excitation-driven part has
     ``snr`` times the standard deviation of its noise-driven part (measured on 20,000 samples)."""
-    from .excitation import prbs
-
     Kn, Kd = controller
     P = characteristic_polynomial(A, B, F, Kn, Kd)
     n = 20_000

@@ -57,6 +57,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..errors import check_choice
+
 __all__ = ["RobotParams", "NXTWAY_GS", "MINI_SEGWAY", "ROBOTS", "get_robot", "derivatives", "linearize",
            "duty_to_voltage"]
 
@@ -167,8 +169,6 @@ ROBOTS = {p.name: p for p in (NXTWAY_GS, MINI_SEGWAY)}
 
 def get_robot(name):
     """Return a parameter set by name (``nxtway_gs`` or ``mini_segway``)."""
-    from ..errors import check_choice
-
     check_choice("robot", name, tuple(ROBOTS))
     return ROBOTS[name]
 
