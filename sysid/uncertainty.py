@@ -36,7 +36,6 @@ import numpy as np
 from scipy import linalg, optimize, signal, stats
 
 from .errors import DataError, InputError, check_choice
-from .estimate import PEMResult
 from .estimate.threads import single_blas_thread
 from .models.frequency import poly_response, poly_values, tf_response, unit_delay
 from .models.polynomial import PolynomialModel
@@ -71,7 +70,7 @@ def _process_response(K, T, delay, Ts, omega):
 def nominal_response(result, omega, *, input=0):
     """``G0(e^{j w Ts})`` of a PEMResult or ProcessResult (input ``input`` of a process model)."""
     m = result.model
-    if isinstance(result, PEMResult):
+    if isinstance(result.model, PolynomialModel):
         return m.freqresp(omega).response
     return m.freqresp(omega, input=input, domain="discrete").response
 
@@ -109,7 +108,7 @@ def sampled_responses(result, omega, *, n_samples=200, seed=0, input=0):
     if m.cov is None:
         raise InputError("sampling needs the parameter covariance; the model has none")
     rng = np.random.default_rng(seed)
-    if isinstance(result, PEMResult):
+    if isinstance(result.model, PolynomialModel):
         theta = m.parameters
         draws = _gaussian_draws(rng, theta, m.cov, n_samples)
         return np.array([_poly_response(result.spec, th, omega, m.Ts) for th in draws])
@@ -164,7 +163,7 @@ def _basis_poles(result, input, clip):
     are clipped to ``clip``, roots near 0 are dropped (the FIR lags hold them).
     """
     m = result.model
-    if isinstance(result, PEMResult):
+    if isinstance(result.model, PolynomialModel):
         polys = [np.convolve(m.A, m.F), np.asarray(m.C)]
         roots = np.concatenate([np.roots(p) for p in polys if len(np.trim_zeros(p, "b")) > 1] or [np.zeros(0)])
     else:
@@ -225,7 +224,7 @@ def _tm_response(z1, poles, n_rep):
 def _residual_segments(result, data):
     """One-step prediction errors of the nominal model on every experiment, with the inputs."""
     m = result.model
-    poly = isinstance(result, PEMResult)
+    poly = isinstance(result.model, PolynomialModel)
     if data.ny != 1:
         raise DataError(f"a model error model needs one output; the data have {data.ny}")
     nu = 1 if poly else m.nu
@@ -546,7 +545,7 @@ def _fit_model_error(result, segs, poles, n_tm, nu, na, n_fir, n_rep, skip, crit
     else:
         R22 = Rf[:p, :p]
     Rinv = linalg.solve_triangular(R22, np.eye(p))
-    if isinstance(result, PEMResult):
+    if isinstance(result.model, PolynomialModel):
         H0 = (tuple(np.asarray(m.C, float)), tuple(np.convolve(m.A, m.D)))
     else:
         H0 = ((1.0,), (1.0,))
