@@ -7,9 +7,14 @@ on the other) -- and close the controller on
 
 - the linearised robot (:func:`sysid.sim.linear.planar_measurement_model`): largest loop pole
   modulus, 2 % settling time and largest duty of a 0.5 rad wheel-angle step;
-- the nonlinear simulator: with ideal sensors (wheel angle at 25 s, yaw angle at 25 s for a
-  0.3 rad yaw step) and with the simulator's sensors (mean and standard deviation of the wheel
-  angle over 15-25 s), or the time the robot fell.
+- the nonlinear simulator: with ideal sensors (wheel angle at 25 s) and with the simulator's
+  sensors (mean and standard deviation of the wheel angle over 15-25 s), or the time the robot fell.
+
+A second table compares KF_psi's two structures on the derived design (``yaw_structure``
+``"paper"``, (22)-(26), and ``"odometry"`` with the robot's wheel radius and track width): the yaw
+angle itself 25 s after a 0.3 rad yaw step (with the 0.5 rad wheel-angle step, both at 1 s) with
+ideal and with the simulator's sensors, and the heading of the robot standing still for 30 s with a
+constant 0.01 rad/s yaw-gyro bias added to the measurement.
 
 Run:  python bench/closed_loop.py [--seeds 21 31]
 """
@@ -26,13 +31,17 @@ from pathlib import Path
 import numpy as np
 
 import sysid
+from sysid.analysis.time import simulate_twin
 from sysid.design import design_cascade
+from sysid.design.yaw import with_yaw_structure
 from sysid.identify import IdentifyOptions, identify
-from sysid.sim import ROBOTS, SAMPLE_FAULTS, ExperimentConfig, RobotFell, SensorParams, simulate
+from sysid.sim import ROBOTS, SAMPLE_FAULTS, ExperimentConfig, RobotFell, SensorParams, get_robot, simulate
 from sysid.sim.linear import planar_measurement_model
 
 TS = 0.005
 STEP = 0.5
+YAW_STEP = 0.3
+STILL_BIAS = 0.01  # rad/s
 QUIET = SensorParams.ideal()
 
 
@@ -56,13 +65,37 @@ def nonlinear(cas, robot, sensors, r_psi):
     return res, None
 
 
+def yaw_angles(cas, robot):
+    """(psi(25) ideal, psi(25) noisy, heading after 30 s standing still with a gyro bias), rad."""
+    n = int(25.0 / TS)
+    ref = np.where(np.arange(n)[:, None] * TS >= 1.0, [STEP, YAW_STEP], 0.0)
+    out = []
+    for sensors in (QUIET, SensorParams()):
+        run = simulate_twin(cas.controller(), robot, ref, sensors=sensors, seed=3)
+        out.append(None if run["fell_at"] is not None else float(run["psi"][-1]))
+    still = simulate_twin(cas.controller(), robot, np.zeros((int(30.0 / TS), 2)), gyro_bias=STILL_BIAS)
+    out.append(None if still["fell_at"] is not None else float(still["psi"][-1]))
+    return out
+
+
+def print_table(head, rows):
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    print(fmt.format(*head))
+    print(fmt.format(*("-" * w for w in widths)))
+    for r in rows:
+        print(fmt.format(*r))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[21])
     args = ap.parse_args(argv)
     head = ("robot", "seed", "preset", "design s", "max|pole| lin", "settle s", "max|u|", "theta(25) ideal",
-            "psi(25) ideal", "theta 15-25 s noisy")
-    rows = []
+            "theta 15-25 s noisy")
+    yaw_head = ("robot", "seed", "KF_psi", "psi(25) ideal", "error", "psi(25) noisy", "error",
+                f"heading 30 s still, {STILL_BIAS:g} rad/s bias")
+    rows, yaw_rows = [], []
     for robot in sorted(ROBOTS):
         for seed in args.seeds:
             with tempfile.TemporaryDirectory() as d:
@@ -83,13 +116,9 @@ def main(argv=None):
                     cas = design_cascade(models, preset=preset, levels=ident.levels)
                 t_design = time.perf_counter() - t0
                 rho, settle, umax = linear_step(cas, robot)
-                quiet, fell_q = nonlinear(cas, robot, QUIET, 0.3)
+                quiet, fell_q = nonlinear(cas, robot, QUIET, YAW_STEP)
                 noisy, fell_n = nonlinear(cas, robot, SensorParams(), 0.0)
-                if quiet is not None:
-                    th_q = f"{quiet.states[-1, 0] - quiet.states[-1, 1]:.3f}"
-                    psi_q = f"{quiet.states[-1, 2]:.3f}"
-                else:
-                    th_q, psi_q = fell_q, ""
+                th_q = f"{quiet.states[-1, 0] - quiet.states[-1, 1]:.3f}" if quiet is not None else fell_q
                 if noisy is not None:
                     th = noisy.states[int(15 / TS):, 0] - noisy.states[int(15 / TS):, 1]
                     th_n = f"{th.mean():.3f} +- {th.std():.3f}"
@@ -97,13 +126,21 @@ def main(argv=None):
                     th_n = fell_n
                 rows.append((robot, str(seed), preset, f"{t_design:.2f}", f"{rho:.5f}",
                              "-" if settle is None else f"{settle:.2f}", "-" if umax is None else f"{umax:.1f}",
-                             th_q, psi_q, th_n))
-    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
-    print(fmt.format(*head))
-    print(fmt.format(*("-" * w for w in widths)))
-    for r in rows:
-        print(fmt.format(*r))
+                             th_q, th_n))
+                if preset != "derived":
+                    continue
+                p = get_robot(robot)
+                for structure in ("paper", "odometry"):
+                    c = with_yaw_structure(cas, structure, wheel_radius=p.R, track_width=p.W)
+                    ideal, noisy_psi, still = yaw_angles(c, robot)
+                    cells = []
+                    for v in (ideal, noisy_psi):
+                        err = None if v is None else 100 * (v - YAW_STEP) / YAW_STEP
+                        cells += ["fell", ""] if v is None else [f"{v:.4f}", f"{err:+.2f} %"]
+                    yaw_rows.append((robot, str(seed), structure, *cells, "fell" if still is None else f"{still:+.4f}"))
+    print_table(head, rows)
+    print()
+    print_table(yaw_head, yaw_rows)
 
 
 if __name__ == "__main__":

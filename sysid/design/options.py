@@ -15,9 +15,10 @@ import numpy as np
 from ..errors import InputError, check_choice
 from .servo import INTEGRATE
 
-__all__ = ["CascadeOptions", "PAPER", "THETADOT_PLANTS"]
+__all__ = ["CascadeOptions", "PAPER", "THETADOT_PLANTS", "YAW_STRUCTURES"]
 
 THETADOT_PLANTS = ("bj", "motor")
+YAW_STRUCTURES = ("paper", "odometry")
 
 
 @dataclass(frozen=True)
@@ -61,12 +62,24 @@ class CascadeOptions:
         PID_theta, 1/s, 1/s^2, 1 (``r_thetadot`` in rad/s from ``theta`` in rad).
     pi_psi_kp, pi_psi_ki : float
         PI_psi, duty/rad and duty/(rad s).
+    yaw_structure : {"paper", "odometry"}
+        KF_psi's structure (:mod:`sysid.design.yaw`): ``"paper"``, (22)-(26), predicts the yaw
+        rate from the wheel rates through the identified yaw models, so their error is taken for
+        gyro bias while the robot turns; ``"odometry"`` compares the integrated gyro with the
+        wheel-odometry yaw angle ``(r/b)(theta2 - theta1)`` (``r = wheel_radius``, ``b =
+        track_width``, both needed), which keeps the bias observable without absorbing real
+        rotation.
+    wheel_radius, track_width : float or None
+        Wheel radius ``r`` and track width ``b`` (distance between the wheels' contact points),
+        m; only their ratio enters.  None: unknown (the ``"odometry"`` structure then refuses).
     D_theta : float
-        KF_psi: variance of the wheel-rate inputs' noise, (rad/s)^2.
+        KF_psi: variance of the wheel-rate inputs' noise, (rad/s)^2 (the ``"odometry"``
+        structure takes the odometry angle's noise variance as ``(r/b)^2 T0^2 D_theta``: wheel
+        rates differenced from counts).
     bias_b : float
         KF_psi: the bias random walk ``b+ = b + bias_b T0 v`` of (23), rad/s^2.
     kf_psi_rv : float
-        KF_psi measurement-noise variance, (rad/s)^2.
+        KF_psi measurement-noise variance of the yaw gyro, (rad/s)^2.
     u_limit : float
         Saturation of ``u1`` and ``u2``, duty (the logs' units: volts for the Mini Segway logs).
     """
@@ -91,6 +104,9 @@ class CascadeOptions:
     pid_kd: float = 0.07
     pi_psi_kp: float = 2.0
     pi_psi_ki: float = 0.01
+    yaw_structure: str = "paper"
+    wheel_radius: float | None = None
+    track_width: float | None = None
     D_theta: float = 9.0
     bias_b: float = 0.02
     kf_psi_rv: float = 1e-5
@@ -99,6 +115,7 @@ class CascadeOptions:
     def __post_init__(self):
         check_choice("thetadot_plant", self.thetadot_plant, THETADOT_PLANTS)
         check_choice("integrate", self.integrate, INTEGRATE)
+        check_choice("yaw_structure", self.yaw_structure, YAW_STRUCTURES)
         for name in ("q_phidot_output", "r_phidot", "kf_phidot_rv", "q_thetadot_output", "r_thetadot",
                      "kf_thetadot_rv", "kf_thetadot_qw", "D_theta", "kf_psi_rv", "u_limit"):
             v = getattr(self, name)
@@ -115,6 +132,14 @@ class CascadeOptions:
             v = getattr(self, name)
             if v is not None and not (isinstance(v, int) and v >= 1):
                 raise InputError(f"CascadeOptions.{name} must be a positive integer or None, got {v!r}")
+        for name in ("wheel_radius", "track_width"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+                raise InputError(f"CascadeOptions.{name} must be a positive length in m or None, got {v!r}")
+        if self.yaw_structure == "odometry" and (self.wheel_radius is None or self.track_width is None):
+            raise InputError("CascadeOptions.yaw_structure 'odometry' needs the robot's wheel_radius and track_width "
+                             "(m; for a simulated robot sysid.sim.get_robot(name).R and .W); they are unknown here "
+                             "(use yaw_structure='paper' without them)")
 
     def to_dict(self) -> dict:
         return asdict(self)

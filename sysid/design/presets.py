@@ -31,6 +31,14 @@ rule (a weight is one over the square of the largest acceptable value) and the m
   yaw-rate models), ``Ki = Kp w_psi / yaw_pi_zero_factor`` (the PI's zero a decade below the
   crossover); KF_psi: measurement variance the yaw-rate model's noise variance, ``D_theta`` the
   wheel-rate models' noise variance.
+- KF_psi's structure: ``"odometry"`` when the wheel radius and the track width are given
+  (:func:`derived_options`), otherwise the paper's (they are not in the logs).  Closed on both
+  simulated robots (three identifications each) the odometry structure ends a 0.3 rad yaw step
+  within 0.25 % of it 25 s later, with ideal and with the simulator's noisy, drifting sensors, and
+  a robot standing still with a 0.01 rad/s gyro bias keeps its heading; the paper's, whose bias
+  estimate takes the identified yaw models' error for bias, ends the step 1.5-4.8 % off with ideal
+  sensors and 10-12 % with the drifting ones, and the robot standing still turns by 0.19-0.22 rad
+  in 30 s (README, "Controller design"; ``bench/closed_loop.py``).
 """
 
 from __future__ import annotations
@@ -119,7 +127,8 @@ class Derived:
 
 
 def derived_options(models: dict, levels: dict | None, *, u_limit: float | None = None,
-                    rule: DerivedRule | None = None) -> Derived:
+                    rule: DerivedRule | None = None, yaw_structure: str | None = None,
+                    wheel_radius: float | None = None, track_width: float | None = None) -> Derived:
     """The ``"derived"`` preset's :class:`~sysid.design.options.CascadeOptions` for these models.
 
     Parameters
@@ -133,6 +142,11 @@ def derived_options(models: dict, levels: dict | None, *, u_limit: float | None 
         default ``CascadeOptions.u_limit``.
     rule : DerivedRule, optional
         The rules' constants (default ``DerivedRule()``).
+    yaw_structure : {"paper", "odometry"}, optional
+        KF_psi's structure; default ``"odometry"`` when ``wheel_radius`` and ``track_width`` are
+        both given, else ``"paper"`` (module docstring).
+    wheel_radius, track_width : float, optional
+        The robot's wheel radius and track width, m (the ``"odometry"`` structure needs both).
 
     Returns
     -------
@@ -147,7 +161,15 @@ def derived_options(models: dict, levels: dict | None, *, u_limit: float | None 
         u_limit = CascadeOptions.u_limit
     if not (np.isfinite(u_limit) and u_limit > 0):
         raise InputError(f"u_limit must be a positive number (the duty limit in the logs' units), got {u_limit}")
-    base = CascadeOptions(u_limit=float(u_limit))
+    known = wheel_radius is not None and track_width is not None
+    if yaw_structure is None:
+        yaw_structure = "odometry" if known else "paper"
+        yaw_rule = ("odometry: the wheel radius and the track width are known" if known else
+                    "paper: the wheel radius and the track width are unknown (give them for 'odometry')")
+    else:
+        yaw_rule = "chosen explicitly"
+    base = CascadeOptions(u_limit=float(u_limit), yaw_structure=yaw_structure, wheel_radius=wheel_radius,
+                          track_width=track_width)
     u_max = base.u_limit
     phid_max = c.sigma_factor * lv["phi_dot"]
     thd_max = c.sigma_factor * lv["theta_dot"]
@@ -173,6 +195,8 @@ def derived_options(models: dict, levels: dict | None, *, u_limit: float | None 
         "thetadot_integral_bandwidth_rad_s": c.thetadot_integral_bandwidth,
         "thetadot_bandwidth_rad_s": w_b,
         "pid_rule": f"Kp = {c.pid_bandwidth_ratio:g} x theta_dot loop bandwidth; Ki = Kd = 0",
+        "yaw_structure": {"structure": yaw_structure, "rule": yaw_rule, "wheel_radius_m": wheel_radius,
+                          "track_width_m": track_width},
     }
     yaw = ("psi", "theta1_u1", "theta2_u2")
     if all(k in models for k in yaw):
