@@ -21,18 +21,18 @@ from .cascade import Cascade, design_cascade
 from .closed_loop import PLANT_OUTPUTS, ForwardLoop, close_forward_loop, forward_plant
 from .controller import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, CascadeController
 from .loops import Loops, ThetadotPlant, design_loops
-from .options import PAPER, CascadeOptions
+from .options import PAPER, YAW_STRUCTURES, CascadeOptions
 from .presets import PRESETS, Derived, DerivedRule, derived_options
 from .realize import Realization, realize, realize_process
 from .reduce import ReducedModel, balanced_reduction, hankel_singular_values
 from .riccati import KalmanFilter, LQRGain, dlqr, kalman_current
 from .servo import Servo, lqg_servo
 from .tilt import TiltLoop, design_tilt_loop
-from .yaw import YawFilter, design_yaw_filter
+from .yaw import YawFilter, design_odometry_filter, design_yaw_filter, with_yaw_structure
 
 __all__ = ["Realization", "realize", "realize_process", "ReducedModel", "balanced_reduction",
            "hankel_singular_values", "LQRGain", "dlqr", "KalmanFilter", "kalman_current", "Servo", "lqg_servo",
            "CascadeOptions", "PAPER", "TiltLoop", "design_tilt_loop", "ThetadotPlant", "Loops", "design_loops",
-           "YawFilter", "design_yaw_filter", "PRESETS", "DerivedRule", "Derived", "derived_options",
+           "YawFilter", "design_yaw_filter", "design_odometry_filter", "with_yaw_structure", "YAW_STRUCTURES", "PRESETS", "DerivedRule", "Derived", "derived_options",
            "CONTROLLER_INPUTS", "CONTROLLER_OUTPUTS", "CascadeController", "PLANT_OUTPUTS", "ForwardLoop",
            "forward_plant", "close_forward_loop", "Cascade", "design_cascade"]

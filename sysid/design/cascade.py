@@ -185,6 +185,7 @@ class Cascade:
                           "law": "r_thetadot = Kp (r_theta - theta) + Ki I_theta - Kd theta_dot"},
             "PI_psi": {"Kp": o.pi_psi_kp, "Ki": o.pi_psi_ki} if self.has_yaw else None,
             "K_KF_psi": self.yaw.L.tolist() if self.has_yaw else None,
+            "KF_psi_odometry": self.yaw.odometry_dict() if self.has_yaw else None,
             "yaw_model": {"A": self.yaw.A.tolist(), "B": self.yaw.B.tolist(), "C": self.yaw.C.tolist()}
             if self.has_yaw else None,
             "sign_convention": "u1 = u - u_t (left), u2 = u + u_t (right); u_t > 0 turns counter-clockwise",
@@ -199,7 +200,8 @@ class Cascade:
 
 def design_cascade(models: dict, *, preset: str = "derived", options: CascadeOptions | None = None,
                    levels: dict | None = None, u_limit: float | None = None, rule: DerivedRule | None = None,
-                   T0: float | None = None) -> Cascade:
+                   T0: float | None = None, yaw_structure: str | None = None, wheel_radius: float | None = None,
+                   track_width: float | None = None) -> Cascade:
     """Design the cascade from identified models.
 
     Parameters
@@ -223,6 +225,13 @@ def design_cascade(models: dict, *, preset: str = "derived", options: CascadeOpt
         The constants of the ``"derived"`` rules (:class:`sysid.design.presets.DerivedRule`).
     T0 : float, optional
         Defaults to the tilt model's Ts.
+    yaw_structure : {"paper", "odometry"}, optional
+        KF_psi's structure for the ``"derived"`` preset (default: ``"odometry"`` when
+        ``wheel_radius`` and ``track_width`` are given, else ``"paper"``; see
+        :func:`sysid.design.presets.derived_options`).
+    wheel_radius, track_width : float, optional
+        Wheel radius r and track width b, metres (the odometry's yaw rate is
+        ``(r/b)(theta2_dot - theta1_dot)``).
 
     Returns
     -------
@@ -238,7 +247,8 @@ def design_cascade(models: dict, *, preset: str = "derived", options: CascadeOpt
     elif preset == "paper":
         o = CascadeOptions() if u_limit is None else CascadeOptions(u_limit=u_limit)
     else:
-        derived = derived_options(models, levels, u_limit=u_limit, rule=rule)
+        derived = derived_options(models, levels, u_limit=u_limit, rule=rule, yaw_structure=yaw_structure,
+                                  wheel_radius=wheel_radius, track_width=track_width)
         o, how, loops = derived.options, derived.derivation, derived.loops
     if loops is None or T0 not in (None, models["tilt"].Ts):
         loops = design_loops(models, o, T0)
@@ -248,5 +258,5 @@ def design_cascade(models: dict, *, preset: str = "derived", options: CascadeOpt
     if "psi" in models:
         yaw = design_yaw_filter(models["psi"], T0, o)
     else:
-        notes.append("no yaw models (no yaw logs): the forward-backward cascade alone; u_t = 0 (u1 = u2)")
+        notes.append("no yaw models (no usable yaw logs): the forward-backward cascade alone; u_t = 0 (u1 = u2)")
     return Cascade(T0, o, preset, given, loops.tilt, loops.plant, loops.thetadot, yaw, tuple(notes), how)

@@ -31,6 +31,9 @@ The controller's states, in order (:attr:`CascadeController.state_names`; vector
 ``psi_dot_bias_prediction``               KF_psi's prediction of the yaw-gyro bias ``b``
 ``psi_dot_from_theta1_dot_prediction``    KF_psi's prediction of the yaw rate due to
 ``psi_dot_from_theta2_dot_prediction``    each wheel rate (the yaw models' states ``m_i``)
+``psi_dot_correction_prediction``         (``yaw_structure="odometry"``, instead of the three
+``psi_dot_bias_prediction``               above) KF_psi's prediction of the rate subtracted from
+``psi_minus_odometry_prediction``         the gyro, of the bias, and of psi minus the odometry angle
 ``psi_estimate``                          the yaw angle ``psi_hat`` from the corrected gyro
 ``psi_integral``                          PI_psi's integral ``I_psi``
 ========================================  ===================================================
