@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .analysis import analysis_document, analysis_loop, frequency_analysis, robust_stability, time_responses
+from .analysis.time import plot_time_responses
 from .design import PRESETS, CascadeOptions, design_cascade
 from .errors import InputError
 from .estimate.spec import FOCUS, INITIAL, OFFSETS
@@ -237,9 +239,7 @@ def _uncertainty_options(args):
 
 def _figures(weights):
     """The uncertainty plots, ``figures/uncertainty_<key>.png`` -> Figure."""
-    import matplotlib  # here, not at the top: matplotlib costs ~0.4 s and only the figures need it
-
-    matplotlib.use("Agg")  # the CLI writes files and opens no window; the library leaves the backend alone
+    _select_backend()
     return {f"figures/uncertainty_{key}.png": plot_uncertainty(w, title=f"{key}: {w.kind} uncertainty")
             for key, w in weights.items()}
 
@@ -261,8 +261,71 @@ def _cmd_identify(args, out):
         files.update(_figures(weights))
         files["uncertainty.json"] = weights.to_dict()
     if not args.no_design:
-        _design_into(load_models_from_identification(ident), ident.levels, args, files, out)
+        cas = _design_into(load_models_from_identification(ident), ident.levels, args, files, out)
+        if cas is not None and not args.no_analysis:
+            _analysis_into(cas, None if args.no_uncertainty or not ident.fitted else weights, args, files, out)
     _write(args.out, files, out)
+    return 0
+
+
+def _analysis_into(cas, weights, args, files, out):
+    """The analysis stage: frequency domain, robust stability (with weights), time responses
+    (on the identified models, and on the twin with ``--robot``); ``analysis.json`` and figures."""
+    try:
+        loop = analysis_loop(cas)
+        fa = frequency_analysis(loop)
+        rs = robust_stability(loop, weights) if weights is not None else None
+        ta = time_responses(cas, robot=getattr(args, "robot", None))
+    except InputError as exc:
+        print(f"\nanalysis: not possible for this design ({exc})", file=out)
+        return
+    for part in (fa, rs, ta):
+        if part is not None:
+            print("", file=out)
+            print(part.summary(), file=out)
+    files["analysis.json"] = analysis_document(fa, rs, ta)
+    _select_backend()
+    files.update({f"figures/time_{name}.png": fig for name, fig in plot_time_responses(ta).items()})
+
+
+def _select_backend():
+    import matplotlib  # here, not at the top: matplotlib costs ~0.4 s and only the figures need it
+
+    matplotlib.use("Agg")  # the CLI writes files and opens no window; the library leaves the backend alone
+
+
+def _cmd_analyze(args, out):
+    """``sysid analyze DIR``: the analysis of a result folder's design (its controller.json,
+    models.json and, when present, uncertainty.json)."""
+    import json
+
+    folder = Path(args.folder)
+    if not folder.is_dir() or not (folder / "controller.json").is_file():
+        raise InputError(f"{folder}: expected a result folder of identify holding controller.json and models.json")
+    target = args.out or str(folder)
+    check_out_dir(target, mode="update")
+    models, levels = _load_models(str(folder / "models.json"))
+    try:
+        doc = json.loads((folder / "controller.json").read_text(encoding="utf-8"))
+        preset, u_limit, saved = doc["preset"], doc["options"]["u_limit"], np.asarray(doc["state_space"]["A"], float)
+    except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{folder / 'controller.json'}: not a controller.json written by sysid ({exc})") from None
+    if preset not in PRESETS:
+        raise InputError(f"{folder / 'controller.json'}: a '{preset}' design cannot be rebuilt from the models; "
+                         f"analyze takes designs of the presets {', '.join(PRESETS)}")
+    cas = design_cascade(models, preset=preset, levels=levels, u_limit=u_limit)
+    again = np.asarray(cas.to_dict()["state_space"]["A"], float)
+    if again.shape != saved.shape or not np.allclose(again, saved, rtol=1e-9, atol=1e-12):
+        raise InputError(f"{folder / 'controller.json'}: its controller is not the one these models and the "
+                         f"'{preset}' preset give (was it edited, or designed from other models?)")
+    weights = None
+    if (folder / "uncertainty.json").is_file():
+        weights = json.loads((folder / "uncertainty.json").read_text(encoding="utf-8"))
+    files = {}
+    _analysis_into(cas, weights, args, files, out)
+    if not files:
+        return 1
+    _write(target, files, out, mode="update")
     return 0
 
 
@@ -279,6 +342,7 @@ def _design_into(models, levels, args, files, out):
         return
     print(cas.summary(), file=out)
     files["controller.json"] = files["controller.mat"] = cas.to_dict()
+    return cas
 
 
 def _cmd_design(args, out):
@@ -350,7 +414,9 @@ def _add_fit_args(p):
     p.add_argument("--focus", choices=FOCUS, default=d.pem.focus, help=f"(default {d.pem.focus})")
     p.add_argument("--verbose", action="store_true", help="print the search progress on stderr")
     p.add_argument("--no-uncertainty", action="store_true", help="skip the uncertainty weights")
-    p.add_argument("--no-design", action="store_true", help="skip the controller design")
+    p.add_argument("--no-design", action="store_true", help="skip the controller design (and the analysis)")
+    p.add_argument("--no-analysis", action="store_true", help="skip the analysis of the design")
+    p.add_argument("--robot", choices=tuple(ROBOTS), help="also simulate the design on this twin robot")
     _add_design_args(p)
     p.add_argument("--uncertainty", choices=WEIGHT_KINDS, default=w.kind,
                    help=f"form of the uncertainty weights (default {w.kind})")
@@ -419,6 +485,11 @@ def build_parser():
     _add_ingest_args(p)
     p.add_argument("--out", metavar="DIR", help="also write DIR/ingest.json")
     p.set_defaults(func=_cmd_inspect)
+    p = sub.add_parser("analyze", help="analyse the design of a result folder: margins, S/T, mu, time responses")
+    p.add_argument("folder", help="result folder of identify (controller.json, models.json, uncertainty.json)")
+    p.add_argument("--robot", choices=tuple(ROBOTS), help="also simulate the design on this twin robot")
+    p.add_argument("--out", metavar="DIR", help="write analysis.json and the figures here (default: the folder)")
+    p.set_defaults(func=_cmd_analyze)
     p = sub.add_parser("design", help="design the cascade controller from a models.json")
     p.add_argument("models", help="models.json written by identify")
     _add_design_args(p)

@@ -189,3 +189,27 @@ def test_design_without_balance_models(yaw_run, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "no tilt model" in err and "Traceback" not in err
     assert not (tmp_path / "z").exists()
+
+
+def test_identify_writes_the_analysis_and_analyze_reproduces_it(full_run, tmp_path, capsys):
+    """analysis.json holds the robust-stability numbers the robust module computes on the written
+    controller, models and weights (invariants: lower <= upper, the margin is 1/peak, every band
+    lies where the curve is >= 1), the margins of every loop and the time responses' metrics; and
+    `sysid analyze` on the folder gives the same numbers from the files alone."""
+    out, text = full_run
+    doc = json.loads((out / "analysis.json").read_text())
+    assert doc["mu_lower_peak"] <= doc["mu_peak"] * (1 + 1e-9)
+    assert doc["robust_margin"] == pytest.approx(1 / doc["mu_peak"])
+    w, mu = np.array(doc["robust"]["frequencies"]), np.array(doc["robust"]["mu_upper"])
+    for lo, hi in doc["mu_band"]:
+        inside = (w > lo) & (w < hi)
+        assert np.all(mu[inside] >= 1 - 1e-9)
+    assert set(doc["stability_margins"]) >= {"tilt", "theta", "psi"}
+    assert doc["time_responses"]["responses"] and doc["family"] is None
+    assert "robust stability" in text and (out / "figures" / "time_theta_profile.png").exists()
+    again = tmp_path / "again"
+    assert main(["analyze", str(out), "--out", str(again)]) == 0
+    redo = json.loads((again / "analysis.json").read_text())
+    assert redo["mu_peak"] == pytest.approx(doc["mu_peak"], rel=1e-9)
+    np.testing.assert_allclose(np.array(redo["mu_band"]).ravel(), np.array(doc["mu_band"]).ravel(), rtol=1e-9)
+    assert main(["analyze", str(tmp_path)]) == 2 and "expected a result folder" in capsys.readouterr().err
