@@ -10,6 +10,7 @@ import argparse
 import inspect
 import os
 import sys
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -272,12 +273,14 @@ def _analysis_into(cas, weights, args, files, out):
     """The analysis stage: frequency domain, robust stability (with weights), time responses
     (on the identified models, and on the twin with ``--robot``); ``analysis.json`` and figures."""
     try:
-        loop = analysis_loop(cas)
-        fa = frequency_analysis(loop)
-        rs = robust_stability(loop, weights) if weights is not None else None
-        ta = time_responses(cas, robot=getattr(args, "robot", None))
-    except InputError as exc:
-        print(f"\nanalysis: not possible for this design ({exc})", file=out)
+        with warnings.catch_warnings():  # numpy's notes on infinities at a pole on the unit circle are not for the user
+            warnings.simplefilter("ignore", RuntimeWarning)
+            loop = analysis_loop(cas)
+            fa = frequency_analysis(loop)
+            rs = robust_stability(loop, weights) if weights is not None else None
+            ta = time_responses(cas, robot=getattr(args, "robot", None))
+    except (InputError, np.linalg.LinAlgError) as exc:  # an analysis that fails is reported, not fatal
+        print(f"\nanalysis: not possible for this design ({type(exc).__name__}: {exc})", file=out)
         return
     for part in (fa, rs, ta):
         if part is not None:

@@ -256,7 +256,10 @@ class _Siso:
         if self.A.shape[0] == 0:
             return self.d
         z = np.exp(1j * w * self.Ts)
-        return complex(self.C @ np.linalg.solve(z * self.eye - self.A, self.B) + self.d)
+        try:
+            return complex(self.C @ np.linalg.solve(z * self.eye - self.A, self.B) + self.d)
+        except np.linalg.LinAlgError:  # a pole on the unit circle at w (an integrator at DC): |L| is infinite
+            return complex(np.inf)
 
     def at_dc(self, lowest):
         """``L(1)``, or None where ``L`` has a pole at z = 1 (an integrator).  When ``I - A`` is
@@ -354,7 +357,8 @@ def loop_margins(L, *, omega=None, name="loop", description="") -> LoopMargins:
     sm, wsm = (float(res.fun), float(res.x)) if res.success and res.fun <= dist[i] else (float(dist[i]), float(w[i]))
     # selections
     if gm and not all(np.isinf(gm)):
-        k = int(np.argmin(np.abs(np.log(gm))))
+        with np.errstate(divide="ignore"):  # a gain margin of 0 (|L| infinite at DC) is never the nearest
+            k = int(np.argmin(np.abs(np.log(gm))))
         gain, w_gain = gm[k], w180[k]
     else:
         gain, w_gain = np.inf, np.nan
