@@ -8,11 +8,14 @@
   (perturbation channels for every uncertain model), loops broken at the plant input.
 - :mod:`.frequency`: singular values (references, S, T, the controller) and classical margins.
 - :mod:`.robust`: the M-Delta form with the uncertainty weights and mu over frequency.
+- :mod:`.family`: the controller closed on perturbed copies of a twin robot (every physical
+  parameter scaled by U[1 - s, 1 + s], a longer actuation delay): fractions stable.
 - :mod:`.time`: time responses of the cascade (saturation and anti-windup included) on the
   identified models and on the nonlinear twin, with their metrics (:func:`time_responses`).
 """
 
 from .document import analysis_document
+from .family import PHYSICAL_PARAMETERS, FamilyRobustness, SpreadResult, family_robustness, perturbed_robot, robot_measurement_model
 from .frequency import (FrequencyAnalysis, LoopMargins, SingularValues, analysis_grid, frequency_analysis,
                         loop_margins, singular_values)
 from .loop import LOOPS, AnalysisLoop, LoopBreak, StateSpaceResponse, analysis_loop, controller_system, ss_response
@@ -22,7 +25,8 @@ from .time import (ResponseMetrics, TimeAnalysis, TimeOptions, TimeResponse, ide
                    plot_response, plot_time_responses, profile, settling_time, simulate_loop, simulate_twin,
                    step_metrics, time_responses)
 
-__all__ = ["analysis_document", "analysis_loop", "AnalysisLoop", "LoopBreak", "LOOPS", "StateSpaceResponse", "ss_response",
+__all__ = ["analysis_document", "family_robustness", "FamilyRobustness", "SpreadResult", "perturbed_robot",
+           "robot_measurement_model", "PHYSICAL_PARAMETERS", "analysis_loop", "AnalysisLoop", "LoopBreak", "LOOPS", "StateSpaceResponse", "ss_response",
            "controller_system", "frequency_analysis", "FrequencyAnalysis", "LoopMargins", "SingularValues",
            "analysis_grid", "loop_margins", "singular_values", "robust_stability", "RobustStability", "MuGroup",
            "weight_response",
