@@ -288,6 +288,13 @@ def _analysis_into(cas, weights, args, files, out):
             print(part.summary(), file=out)
     files["analysis.json"] = analysis_document(fa, rs, ta)
     _select_backend()
+    from .analysis import figures  # the analysis figures (each imports matplotlib.pyplot itself)
+
+    files["figures/analysis_singular_values.png"] = figures.plot_singular_values(fa)
+    files["figures/analysis_sensitivity.png"] = figures.plot_sensitivity(fa)
+    files["figures/analysis_margins.png"] = figures.plot_margins(fa)
+    if rs is not None:
+        files["figures/analysis_mu.png"] = figures.plot_mu(rs)
     files.update({f"figures/time_{name}.png": fig for name, fig in plot_time_responses(ta).items()})
 
 
