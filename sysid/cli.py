@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .analysis import analysis_document, analysis_loop, frequency_analysis, robust_stability, time_responses
+from .analysis import (analysis_document, analysis_loop, family_robustness, frequency_analysis, robust_stability,
+                       time_responses)
 from .analysis.time import plot_time_responses
 from .design import PRESETS, CascadeOptions, design_cascade
 from .errors import InputError
@@ -278,15 +279,17 @@ def _analysis_into(cas, weights, args, files, out):
             loop = analysis_loop(cas)
             fa = frequency_analysis(loop)
             rs = robust_stability(loop, weights) if weights is not None else None
-            ta = time_responses(cas, robot=getattr(args, "robot", None))
+            robot = getattr(args, "robot", None)
+            ta = time_responses(cas, robot=robot)
+            fam = family_robustness(cas, robot) if robot else None
     except (InputError, np.linalg.LinAlgError) as exc:  # an analysis that fails is reported, not fatal
         print(f"\nanalysis: not possible for this design ({type(exc).__name__}: {exc})", file=out)
         return
-    for part in (fa, rs, ta):
+    for part in (fa, rs, ta, fam):
         if part is not None:
             print("", file=out)
             print(part.summary(), file=out)
-    files["analysis.json"] = analysis_document(fa, rs, ta)
+    files["analysis.json"] = analysis_document(fa, rs, ta, family=fam.to_dict() if fam else None)
     _select_backend()
     from .analysis import figures  # the analysis figures (each imports matplotlib.pyplot itself)
 

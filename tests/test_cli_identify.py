@@ -207,9 +207,21 @@ def test_identify_writes_the_analysis_and_analyze_reproduces_it(full_run, tmp_pa
     assert set(doc["stability_margins"]) >= {"tilt", "theta", "psi"}
     assert doc["time_responses"]["responses"] and doc["family"] is None
     assert "robust stability" in text and (out / "figures" / "time_theta_profile.png").exists()
+    for name in ("singular_values", "sensitivity", "margins", "mu"):
+        assert (out / "figures" / f"analysis_{name}.png").stat().st_size > 1000
     again = tmp_path / "again"
     assert main(["analyze", str(out), "--out", str(again)]) == 0
     redo = json.loads((again / "analysis.json").read_text())
     assert redo["mu_peak"] == pytest.approx(doc["mu_peak"], rel=1e-9)
     np.testing.assert_allclose(np.array(redo["mu_band"]).ravel(), np.array(doc["mu_band"]).ravel(), rtol=1e-9)
     assert main(["analyze", str(tmp_path)]) == 2 and "expected a result folder" in capsys.readouterr().err
+
+
+def test_analyze_with_a_twin_robot_adds_its_physical_family(full_run, tmp_path):
+    """--robot: the time responses on the twin and the family of perturbed copies (fractions in
+    [0, 1], not rising with the spread) are in analysis.json."""
+    out, _ = full_run
+    assert main(["analyze", str(out), "--robot", "nxtway_gs", "--out", str(tmp_path / "a")]) == 0
+    fam = json.loads((tmp_path / "a" / "analysis.json").read_text())["family"]
+    fractions = [s["fraction_stable"] for s in fam["spreads"]]
+    assert all(0 <= f <= 1 for f in fractions) and fractions == sorted(fractions, reverse=True)
