@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import sysid
-from sysid.analysis.family import FamilyRobustness, family_robustness, robot_measurement_model
+from sysid.analysis.family import FamilyRobustness, family_robustness
 from sysid.design import design_cascade
 from sysid.design.closed_loop import close_forward_loop
 from sysid.identify import identify
@@ -41,7 +41,7 @@ class Flipped:
 
 
 def test_measurement_model_is_the_simulators():
-    a, b = robot_measurement_model(get_robot(ROBOT)), planar_measurement_model(ROBOT)
+    a, b = planar_measurement_model(get_robot(ROBOT)), planar_measurement_model(ROBOT)
     for x, y in zip((a.A, a.B, a.C, a.D), (b.A, b.B, b.C, b.D)):
         np.testing.assert_array_equal(x, y)
 

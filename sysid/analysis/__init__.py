@@ -15,7 +15,7 @@
 """
 
 from .document import analysis_document
-from .family import PHYSICAL_PARAMETERS, FamilyRobustness, SpreadResult, family_robustness, perturbed_robot, robot_measurement_model
+from .family import PHYSICAL_PARAMETERS, FamilyRobustness, SpreadResult, family_robustness, perturbed_robot
 from .frequency import (FrequencyAnalysis, LoopMargins, SingularValues, analysis_grid, frequency_analysis,
                         loop_margins, singular_values)
 from .loop import LOOPS, AnalysisLoop, LoopBreak, StateSpaceResponse, analysis_loop, controller_system, ss_response
@@ -26,7 +26,7 @@ from .time import (ResponseMetrics, TimeAnalysis, TimeOptions, TimeResponse, ide
                    step_metrics, time_responses)
 
 __all__ = ["analysis_document", "family_robustness", "FamilyRobustness", "SpreadResult", "perturbed_robot",
-           "robot_measurement_model", "PHYSICAL_PARAMETERS", "analysis_loop", "AnalysisLoop", "LoopBreak", "LOOPS", "StateSpaceResponse", "ss_response",
+           "PHYSICAL_PARAMETERS", "analysis_loop", "AnalysisLoop", "LoopBreak", "LOOPS", "StateSpaceResponse", "ss_response",
            "controller_system", "frequency_analysis", "FrequencyAnalysis", "LoopMargins", "SingularValues",
            "analysis_grid", "loop_margins", "singular_values", "robust_stability", "RobustStability", "MuGroup",
            "weight_response",

@@ -18,52 +18,17 @@ import dataclasses
 import json
 from dataclasses import dataclass
 
-import control
 import numpy as np
-from scipy import signal
 
-from ..design.closed_loop import PLANT_OUTPUTS
-from ..sim.controller import add_input_delay, planar_continuous
+from ..sim.linear import planar_measurement_model
 from ..sim.robot import RobotParams, get_robot
 from ..sim.sensors import SensorParams
 
-__all__ = ["PHYSICAL_PARAMETERS", "FamilyRobustness", "SpreadResult", "family_robustness", "perturbed_robot",
-           "robot_measurement_model"]
+__all__ = ["PHYSICAL_PARAMETERS", "FamilyRobustness", "SpreadResult", "family_robustness", "perturbed_robot"]
 
 # the physical parameters that are scaled (not the duty scale, the encoder or gravity)
 PHYSICAL_PARAMETERS = ("m", "R", "Jw", "M", "W", "L", "J_phi", "J_psi", "Jm", "Rm", "Kb", "Kt", "n", "fm", "fw",
                        "V_battery")
-
-
-def robot_measurement_model(params: RobotParams, *, T0: float = 0.005, delay: int = 2,
-                            gyro_lowpass_hz: float | None = SensorParams().gyro_lowpass_hz) -> control.StateSpace:
-    """Linearised ``u -> [theta, theta_dot, phi_dot]`` of a parameter set, built exactly as
-    :func:`sysid.sim.linear.planar_measurement_model` builds it for a named robot (which takes only a
-    name): the same matrices for the same parameters, delay and gyro filter."""
-    Ap, Bp = planar_continuous(params)
-    Ac = np.zeros((5, 5))
-    Ac[:4, :4] = Ap
-    Bc = np.vstack((Bp, [[0.0]]))
-    if gyro_lowpass_hz is None:
-        Ac[4, 4] = -1.0  # unused state; the gyro reads phi_dot directly
-        c_gyro = np.array([0, 0, 0, 1.0, 0])
-    else:
-        wc = 2 * np.pi * gyro_lowpass_hz
-        Ac[4, 3], Ac[4, 4] = wc, -wc
-        c_gyro = np.array([0, 0, 0, 0, 1.0])
-    Ad, Bd, *_ = signal.cont2discrete((Ac, Bc, np.eye(5), np.zeros((5, 1))), T0, method="zoh")
-    Ax, Bx = add_input_delay(Ad, Bd, delay)
-    n = Ax.shape[0] + 1
-    A = np.zeros((n, n))
-    A[:-1, :-1] = Ax
-    B = np.vstack((Bx, [[0.0]]))
-    A[-1, 0], A[-1, 1] = 1.0, -1.0
-    C = np.zeros((3, n))
-    C[0, 0], C[0, 1] = 1.0, -1.0
-    C[1, 0], C[1, 1], C[1, -1] = 1 / T0, -1 / T0, -1 / T0
-    C[2, :5] = c_gyro
-    return control.ss(A, B, C, np.zeros((3, 1)), T0, inputs=["u"], outputs=list(PLANT_OUTPUTS),
-                      name=f"{params.name}_linearised")
 
 
 def perturbed_robot(params: RobotParams, factors: dict) -> RobotParams:
@@ -204,8 +169,11 @@ def family_robustness(cascade, robot, *, spreads=(0.2, 0.4), copies: int = 100, 
     names = PHYSICAL_PARAMETERS + ("gyro_lowpass_hz",)
     e = rng.uniform(-1.0, 1.0, size=(copies, len(names)))
     extra = rng.choice(np.array(extra_delay), size=copies)
-    nominal = cascade.close_on(robot_measurement_model(params, T0=T0, delay=delay,
-                                                       gyro_lowpass_hz=gyro_lowpass_hz)).spectral_radius
+    def plant(p, lowpass, d):
+        return planar_measurement_model(p, T0=T0, delay=d,
+                                        sensors=dataclasses.replace(SensorParams(), gyro_lowpass_hz=lowpass))
+
+    nominal = cascade.close_on(plant(params, gyro_lowpass_hz, delay)).spectral_radius
     results = []
     for s in spreads:
         radii = np.empty(copies)
@@ -213,8 +181,7 @@ def family_robustness(cascade, robot, *, spreads=(0.2, 0.4), copies: int = 100, 
             f = 1.0 + s * e[i]
             p = perturbed_robot(params, dict(zip(PHYSICAL_PARAMETERS, f[:-1])))
             wc = None if gyro_lowpass_hz is None else gyro_lowpass_hz * f[-1]
-            plant = robot_measurement_model(p, T0=T0, delay=delay + int(extra[i]), gyro_lowpass_hz=wc)
-            radii[i] = cascade.close_on(plant).spectral_radius
+            radii[i] = cascade.close_on(plant(p, wc, delay + int(extra[i]))).spectral_radius
         results.append(SpreadResult(spread=s, copies=copies, fraction_stable=float(np.mean(radii < 1)),
                                     worst_spectral_radius=float(radii.max()),
                                     median_spectral_radius=float(np.median(radii))))

@@ -16,20 +16,20 @@ from scipy import signal
 
 from ..design.closed_loop import PLANT_OUTPUTS
 from .controller import add_input_delay, planar_continuous
-from .robot import get_robot
+from .robot import RobotParams, get_robot
 from .sensors import SensorParams
 
 __all__ = ["planar_measurement_model"]
 
 
-def planar_measurement_model(robot: str, *, T0: float = 0.005, delay: int = 2,
+def planar_measurement_model(robot: str | RobotParams, *, T0: float = 0.005, delay: int = 2,
                              sensors: SensorParams | None = None) -> control.StateSpace:
     """Linearised ``u -> [theta, theta_dot, phi_dot]`` of a simulated robot.
 
     Parameters
     ----------
-    robot : str
-        Name of a robot of :data:`sysid.sim.ROBOTS`.
+    robot : str or RobotParams
+        Name of a robot of :data:`sysid.sim.ROBOTS`, or a parameter set (e.g. a perturbed copy).
     T0 : float
         Sampling period, s.
     delay : int
@@ -44,7 +44,8 @@ def planar_measurement_model(robot: str, *, T0: float = 0.005, delay: int = 2,
         :data:`~sysid.design.closed_loop.PLANT_OUTPUTS` (angles in rad, rates in rad/s), ``dt = T0``.
     """
     sp = sensors or SensorParams()
-    Ap, Bp = planar_continuous(get_robot(robot))
+    params = get_robot(robot) if isinstance(robot, str) else robot
+    Ap, Bp = planar_continuous(params)
     Ac = np.zeros((5, 5))
     Ac[:4, :4] = Ap
     Bc = np.vstack((Bp, [[0.0]]))
@@ -68,4 +69,4 @@ def planar_measurement_model(robot: str, *, T0: float = 0.005, delay: int = 2,
     C[1, 0], C[1, 1], C[1, -1] = 1 / T0, -1 / T0, -1 / T0
     C[2, :5] = c_gyro
     return control.ss(A, B, C, np.zeros((3, 1)), T0, inputs=["u"], outputs=list(PLANT_OUTPUTS),
-                      name=f"{robot}_linearised")
+                      name=f"{params.name}_linearised")
