@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import json
 import os
 import sys
 import warnings
@@ -310,8 +311,6 @@ def _select_backend():
 def _cmd_analyze(args, out):
     """``sysid analyze DIR``: the analysis of a result folder's design (its controller.json,
     models.json and, when present, uncertainty.json)."""
-    import json
-
     folder = Path(args.folder)
     if not folder.is_dir() or not (folder / "controller.json").is_file():
         raise InputError(f"{folder}: expected a result folder of identify holding controller.json and models.json")

@@ -251,8 +251,9 @@ def _unquote(line):
 def _to_numbers(text, nrows, ncol, required=None):
     """Parse pre-screened lines (digits, signs, dots, exponents; right field count) in one C pass.
 
-    ``text`` holds ``nrows`` lines joined by ``\n``.  Returns the (nrows, ncol) values and the
-    reason per row that is not a finite number (``None`` for good rows).
+    ``text`` holds ``nrows`` lines joined by ``\n``.  Returns the (nrows, ncol) values and two
+    row masks: a field that is not a number (NaN), and one beyond the floating-point range (inf);
+    with ``required`` (a column mask) only those columns count.
     """
     frame = pd.read_csv(io.StringIO(text), header=None, names=range(ncol), skip_blank_lines=False,
                         skipinitialspace=True, engine="c", na_filter=True, keep_default_na=False, na_values=[""])
