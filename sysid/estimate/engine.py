@@ -29,8 +29,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg, signal
+from scipy import linalg
 from scipy.optimize import brentq
+
+from .filters import lfilter
 
 __all__ = ["Evaluation", "evaluate", "free_responses", "levenberg_marquardt", "poly_search", "covariance",
            "stabilize", "reflect", "scaled_r_factor", "slowest_root"]
@@ -97,7 +99,7 @@ def _free_responses(A, B, C, D, F, L, counts):
     cols = []
     for num, den, m in zip((-D, D, [1.0]), (np.convolve(C, F), C, C), counts):
         if m:
-            h = signal.lfilter(num, den, imp)
+            h = lfilter(num, den, imp)
             for j in range(min(m, L)):
                 col = np.zeros(L)
                 col[j:] = h[: L - j]
@@ -133,7 +135,7 @@ def _backward(num, den, x, *, step=False):
     """``rho(s) = sum_t x(t) h(t - s)``: correlation of ``x`` with the impulse (or step) response of num/den."""
     if step:
         den = np.convolve(den, [1.0, -1.0])
-    return signal.lfilter(num, den, x[::-1])[::-1]
+    return lfilter(num, den, x[::-1])[::-1]
 
 
 @dataclass
@@ -158,14 +160,10 @@ _NUISANCE_RTOL = 1e-10  # nuisance directions (unit-norm columns) weaker than th
 _HEAD_RTOL = 1e-12  # the head's own SVD keeps a little more: the tail row may still lift a weak direction
 
 
-def _head_basis(A, B, C, D, F, L, counts, off_y, off_u):
-    """The transient rows of one segment's nuisance matrix ``M`` (shared by all segments with ``L`` of them).
-
-    ``M``'s columns are the free responses of the initial states (:func:`_free_responses`)
-    and the responses to unit offsets of the output and the input.  Returns the SVD
-    ``(U, s, V')`` of its first ``L`` rows with unit-norm columns, the column norms, and the
-    row ``t`` that every later row equals once the transients have decayed.
-    """
+def _head_columns(A, B, C, D, F, L, counts, off_y, off_u):
+    """The first ``L`` rows of a segment's nuisance matrix ``M`` and the row ``t`` that every later
+    row equals once the transients have decayed (see :func:`_head_basis`).  Every column is a
+    causal filter's response, so the first ``L' < L`` rows of these are the columns for ``L'``."""
     head, tail = [], []
     n_state = sum(counts)
     if n_state:
@@ -173,18 +171,28 @@ def _head_basis(A, B, C, D, F, L, counts, off_y, off_u):
         tail.append(np.zeros(n_state))
     ones = np.ones(L)
     if off_y:  # d eps / d y0 = -(D/C) A 1
-        head.append(-signal.lfilter(D, C, signal.lfilter(A, [1.0], ones))[:, None])
+        head.append(-lfilter(D, C, lfilter(A, [1.0], ones))[:, None])
         tail.append([-D.sum() * A.sum() / C.sum()])
     if off_u:  # d eps / d u0 = (D/CF) B 1
         CF = np.convolve(C, F)
-        head.append(signal.lfilter(D, CF, signal.lfilter(B, [1.0], ones))[:, None])
+        head.append(lfilter(D, CF, lfilter(B, [1.0], ones))[:, None])
         tail.append([D.sum() * B.sum() / CF.sum()])
-    M = np.hstack(head)
+    return np.hstack(head), np.concatenate(tail)
+
+
+def _head_basis(M, t):
+    """The transient rows ``M`` of one segment's nuisance matrix (:func:`_head_columns`; shared by
+    all segments with as many of them) as the SVD ``(U, s, V')`` of ``M`` with unit-norm columns,
+    the column norms, and the tail row ``t`` in those units.
+
+    ``M``'s columns are the free responses of the initial states (:func:`_free_responses`)
+    and the responses to unit offsets of the output and the input.
+    """
     colnorm = np.sqrt(np.sum(M**2, axis=0))
     colnorm[colnorm == 0] = 1.0
     U, sv, Vt = np.linalg.svd(M / colnorm, full_matrices=False)
     keep = sv > sv[0] * _HEAD_RTOL if sv[0] > 0 else np.zeros(len(sv), bool)
-    return U[:, keep], sv[keep], Vt[keep], colnorm, np.concatenate(tail) / colnorm
+    return U[:, keep], sv[keep], Vt[keep], colnorm, t / colnorm
 
 
 def _nuisance_basis(head, nt):
@@ -265,17 +273,20 @@ def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None,
     counts = _state_counts(A, B, C, D, F) if estimate_ic else (0, 0, 0)
     n_state = sum(counts)
     heads, cache = {}, {}
+    if nuisance:  # the longest segment's transient rows; a shorter segment's are their first rows
+        columns = _head_columns(A, B, C, D, F, max(min(len(y), horizon) for y, _ in segments), counts,
+                                off_y, off_u)
     for y, u in segments:
         n = len(y)
-        w = signal.lfilter(B, F, u)
-        v = signal.lfilter(A, [1.0], y) - w
-        eps = signal.lfilter(D, C, v)
+        w = lfilter(B, F, u)
+        v = lfilter(A, [1.0], y) - w
+        eps = lfilter(D, C, v)
         basis = None
         if nuisance:
             L = min(n, horizon)
             nt = n - L
             if L not in heads:
-                heads[L] = _head_basis(A, B, C, D, F, L, counts, off_y, off_u)
+                heads[L] = _head_basis(columns[0][:L], columns[1])
             key = (L, nt if (off_y or off_u) else min(nt, 1))  # M depends on the segment only through these
             if key not in cache:
                 cache[key] = _nuisance_basis(heads[L], nt)
@@ -286,14 +297,13 @@ def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None,
             y0 = x[n_state] if off_y else 0.0
             u0 = x[n_state + off_y] if off_u else 0.0
             m1, m2, _ = counts
-            z1 = np.pad(z[:m1], (0, nbf - m1))
-            z2 = np.pad(z[m1 : m1 + m2], (0, na_s - m2))
-            z3 = np.pad(z[m1 + m2 :], (0, ndc - (n_state - m1 - m2)))
+            z1, z2, z3 = np.zeros(nbf), np.zeros(na_s), np.zeros(ndc)  # each group's states, the rest 0
+            z1[:m1], z2[:m2], z3[: n_state - m1 - m2] = z[:m1], z[m1 : m1 + m2], z[m1 + m2 :]
             yc, uc = y - y0, u - u0
-            w = signal.lfilter(B, F, uc, zi=z1)[0] if len(z1) else signal.lfilter(B, F, uc)
-            Ay = signal.lfilter(A, [1.0], yc, zi=z2)[0] if len(z2) else signal.lfilter(A, [1.0], yc)
+            w = lfilter(B, F, uc, zi=z1)[0] if len(z1) else lfilter(B, F, uc)
+            Ay = lfilter(A, [1.0], yc, zi=z2)[0] if len(z2) else lfilter(A, [1.0], yc)
             v = Ay - w
-            eps = signal.lfilter(D, C, v, zi=z3)[0] if len(z3) else signal.lfilter(D, C, v)
+            eps = lfilter(D, C, v, zi=z3)[0] if len(z3) else lfilter(D, C, v)
             n_ic += len(sv)
             basis = (U_, sv, Vt, L, nt)
             y, u = yc, uc
@@ -312,15 +322,15 @@ def evaluate(spec, theta, segments, *, jacobian=True, initial="zero", free=None,
                         Jseg[lag:, c] = base[: n - lag]
 
             if spec.na and free[sl["a"]].any():
-                put("a", signal.lfilter(D, C, y), 1, 1.0)
+                put("a", lfilter(D, C, y), 1, 1.0)
             if free[sl["b"]].any():
-                put("b", signal.lfilter(D, CF, u), spec.nk, -1.0)
+                put("b", lfilter(D, CF, u), spec.nk, -1.0)
             if spec.nf and free[sl["f"]].any():
-                put("f", signal.lfilter(D, CF, w), 1, 1.0)
+                put("f", lfilter(D, CF, w), 1, 1.0)
             if spec.nc and free[sl["c"]].any():
-                put("c", signal.lfilter([1.0], C, eps), 1, -1.0)
+                put("c", lfilter([1.0], C, eps), 1, -1.0)
             if spec.nd and free[sl["d"]].any():
-                put("d", signal.lfilter([1.0], C, v), 1, 1.0)
+                put("d", lfilter([1.0], C, v), 1, 1.0)
             if basis is not None:
                 G = _nuisance_derivative_products(spec, (A, B, C, D, F), eps, basis, free, col_of,
                                                   counts=counts, off_y=off_y, off_u=off_u)
