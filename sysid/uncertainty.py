@@ -36,6 +36,7 @@ import numpy as np
 from scipy import linalg, optimize, signal, stats
 
 from .errors import DataError, InputError, check_choice
+from .estimate.filters import lfilter
 from .estimate.threads import single_blas_thread
 from .models.frequency import poly_response, poly_values, tf_response, unit_delay
 from .models.polynomial import PolynomialModel
@@ -192,13 +193,13 @@ def _tm_signals(u, poles, n_rep):
         for p in poles:
             if p.imag == 0:
                 a = p.real
-                cols.append(np.sqrt(1 - a * a) * signal.lfilter([0.0, 1.0], [1.0, -a], x))
-                x = signal.lfilter([-a, 1.0], [1.0, -a], x)
+                cols.append(np.sqrt(1 - a * a) * lfilter([0.0, 1.0], [1.0, -a], x))
+                x = lfilter([-a, 1.0], [1.0, -a], x)
             else:
                 den = np.real(np.poly([p, np.conj(p)]))
-                cols.append(signal.lfilter([0.0, 1.0], den, x))
-                cols.append(signal.lfilter([0.0, 0.0, 1.0], den, x))
-                x = signal.lfilter(den[::-1], den, x)
+                cols.append(lfilter([0.0, 1.0], den, x))
+                cols.append(lfilter([0.0, 0.0, 1.0], den, x))
+                x = lfilter(den[::-1], den, x)
     return cols
 
 
@@ -511,7 +512,7 @@ def _fit_model_error(result, segs, poles, n_tm, nu, na, n_fir, n_rep, skip, crit
     # criterion again
     def prefiltered(ar):
         A = np.r_[1.0, ar]
-        return [(signal.lfilter(A, [1.0], e), signal.lfilter(A, [1.0], U, axis=0)) for e, U in segs]
+        return [(lfilter(A, [1.0], e), signal.lfilter(A, [1.0], U, axis=0)) for e, U in segs]
 
     R, N, n_exp = _triangular_factor(prefiltered(ar), poles, 0, max(n_rep), max(n_fir), skip)
     fit = _select(R, N, (0,), n_rep, n_fir, 0, n_tm, nu, criterion)
@@ -580,17 +581,25 @@ def _design(e, U, poles, na_max, rep_max, fir_max, st):
     return X
 
 
-def _qr_rows(blocks, n_cols):
+def _qr_rows(blocks, n_cols, *, rows=8192):
     """``R`` (``n_cols`` square) of the stacked blocks, each with its column means removed (an
-    intercept per experiment, by Frisch-Waugh-Lovell); Householder QR over 8192 rows at a time,
-    so ``R'R`` is the Gram matrix without squaring the condition number."""
+    intercept per experiment, by Frisch-Waugh-Lovell); Householder QR over about ``rows`` rows at
+    a time (short blocks gathered, long ones split), so ``R'R`` is the Gram matrix without
+    squaring the condition number."""
     R, N, n_exp = np.zeros((0, n_cols)), 0, 0
+    pending, n_pending = [], 0
     for X in blocks:
         X = X - X.mean(axis=0)
-        for lo in range(0, len(X), 8192):
-            R = np.linalg.qr(np.vstack((R, X[lo : lo + 8192])), mode="r")[:n_cols]
+        for lo in range(0, len(X), rows):
+            pending.append(X[lo : lo + rows])
+            n_pending += len(pending[-1])
+            if n_pending >= rows:
+                R = np.linalg.qr(np.vstack((R, *pending)), mode="r")[:n_cols]
+                pending, n_pending = [], 0
         N += len(X)
         n_exp += 1
+    if pending:
+        R = np.linalg.qr(np.vstack((R, *pending)), mode="r")[:n_cols]
     return np.vstack((R, np.zeros((n_cols - len(R), n_cols)))), N, n_exp
 
 
