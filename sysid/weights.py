@@ -106,16 +106,32 @@ def _refit_units(fitted, dataset, min_samples):
 
 
 def _refit_unit(task):
-    """One refit on a single log (the work unit of :func:`model_weights`'s ``map``):
-    ``(model key, IdentifyOptions, result, data)`` -> the model fitted on ``data`` as
-    :attr:`~sysid.identify.FittedModel.refit` fits it (from ``result``), or None when the data are
-    too poor to fit alone."""
+    """One refit on a single log: ``(model key, IdentifyOptions, result, data)`` -> the model
+    fitted on ``data`` as :attr:`~sysid.identify.FittedModel.refit` fits it (from ``result``), or
+    None when the data are too poor to fit alone."""
     key, options, result, data = task
     row = MODEL_TABLE[key]
     try:
         return _warm_refit(row, row.fitter(options), result, options.pem)(data)
     except InputError:
         return None
+
+
+def _error_model_unit(task):
+    """A model's model error model on its estimation data: ``(result, data, criterion)`` -> the
+    :class:`~sysid.uncertainty.ModelErrorModel`, or the reason (a str) why none can be fitted."""
+    result, data, criterion = task
+    try:
+        return model_error_model(result, data, criterion=criterion)
+    except InputError as exc:  # the variance part stands alone; the reason is reported
+        return str(exc)
+
+
+def _weight_unit(task):
+    """The work unit of :func:`model_weights`'s ``map``: ``("refit", ...)`` (:func:`_refit_unit`)
+    or ``("error model", ...)`` (:func:`_error_model_unit`)."""
+    kind, args = task
+    return _refit_unit(args) if kind == "refit" else _error_model_unit(args)
 
 
 def model_weights(ident, dataset, *, options=None, map=None, progress=None):  # noqa: A002 - map: see sysid.parallel
@@ -134,9 +150,9 @@ def model_weights(ident, dataset, *, options=None, map=None, progress=None):  # 
         The logs ``ident`` was identified from.
     options : UncertaintyOptions, optional
     map : callable, optional
-        Where the refits on single logs run: ``map(fn, items)`` -> results in order (see
-        :mod:`sysid.parallel`); default: one after the other in this process.  The weights are
-        the same whatever the map.
+        Where the refits on single logs and the model error models run: ``map(fn, items)`` ->
+        results in order (see :mod:`sysid.parallel`); default: one after the other in this
+        process.  The weights are the same whatever the map.
     progress : callable, optional
         Called with a :class:`~sysid.progress.ProgressEvent` of the stage ``"uncertainty"`` when
         it begins and after each model (:mod:`sysid.progress`).
@@ -153,26 +169,27 @@ def model_weights(ident, dataset, *, options=None, map=None, progress=None):  # 
     def prepared(data):
         return data if detrend == "none" else data.detrend(detrend)
 
-    # every model's refits at once (the map may run them side by side), taken model by model
     if map is None:
         map, fit_options = builtins.map, ident.options
     else:  # the search display prints in this process only
         fit_options = replace(ident.options, pem=replace(ident.options.pem, display=None))
-    units = [(f, prepared(data)) for f in ident.fitted if o.refits
-             for data in _refit_units(f, dataset, o.min_refit_samples)]
-    done = iter(map(_refit_unit, [(f.key, fit_options, f.result, data) for f, data in units]))
+    # every model's refits and model error model at once (the map may run them side by side),
+    # taken model by model; the largest units (the error models) first
+    refit_units = [(f, prepared(data)) for f in ident.fitted if o.refits
+                   for data in _refit_units(f, dataset, o.min_refit_samples)]
+    tasks = [("error model", (f.result, prepared(f.row.select(dataset)), o.error_criterion))
+             for f in ident.fitted] if o.structure else []
+    tasks += [("refit", (f.key, fit_options, f.result, data)) for f, data in refit_units]
     step = Stage(progress, "uncertainty", len(ident.fitted))
+    done = iter(map(_weight_unit, tasks))
+    error_models = {f.key: next(done) for f in ident.fitted} if o.structure else {}
     out = {}
     for f in ident.fitted:
         # a log too poor to fit alone (None) does not enter the spread
-        refits = [r for r in (next(done) for g, _ in units if g is f) if r is not None]
-        mem, skipped = None, None
-        if o.structure:
-            data = prepared(f.row.select(dataset))
-            try:
-                mem = model_error_model(f.result, data, criterion=o.error_criterion)
-            except InputError as exc:  # the variance part stands alone; the reason is reported
-                skipped = str(exc)
+        refits = [r for r in (next(done) for g, _ in refit_units if g is f) if r is not None]
+        mem = error_models.get(f.key)
+        skipped = mem if isinstance(mem, str) else None
+        mem = None if skipped is not None else mem
         for i, key in enumerate(f.row.entries):
             w = uncertainty(f.result, refits=refits, model_error=mem, order=o.order, domain=o.domain, kind=o.kind,
                             confidence=o.confidence, n_samples=o.n_samples, seed=o.seed, input=i)
