@@ -125,8 +125,10 @@ class ProcessMap:
 
     The items go to the workers in order; while this process waits for the next result in order,
     it takes the last item that no worker has started and runs it itself, so that ``jobs``
-    processes work (as ``make -j``) and only ``jobs - 1`` are started.  The results are those of
-    the serial map whoever computed them: the same function on the same item.
+    processes work (as ``make -j``) and only ``jobs - 1`` are started.  Until the first worker has
+    started (imported its modules), a map runs its items here, lazily and in order, and hands the
+    rest over once one has.  The results are those of the serial map whoever computed them: the
+    same function on the same item.
 
     Parameters
     ----------
@@ -160,16 +162,34 @@ class ProcessMap:
                                              initializer=_init_worker, initargs=(tuple(preload),))
         try:
             with _sigint_blocked():  # each submit starts a worker until there are ``jobs - 1``
-                for _ in range(jobs - 1):
-                    self._executor.submit(_noop)
+                self._started = [self._executor.submit(_noop) for _ in range(jobs - 1)]
         except BaseException:
             self.close(terminate=True)
             raise
 
+    def _ready(self):
+        """Some worker has finished starting (its imports done)."""
+        return any(f.done() for f in self._started)
+
     def __call__(self, fn, items):
         items = list(items)
+        if not self._ready():
+            return self._while_starting(fn, items)
+        return self._submitted(fn, items)
+
+    def _submitted(self, fn, items):
         futures = [self._executor.submit(_guarded, fn, item) for item in items]
         return self._results(fn, items, futures)
+
+    def _while_starting(self, fn, items):
+        """While no worker is ready (the first seconds: their imports) the items are run here, one
+        by one in order, and the rest are handed to the workers once one is: an item queued to a
+        worker still importing could neither be run here nor taken back."""
+        for k, item in enumerate(items):
+            if self._ready():
+                yield from self._submitted(fn, items[k:])
+                return
+            yield _unwrap(_guarded(fn, item))
 
     @staticmethod
     def _results(fn, items, futures):

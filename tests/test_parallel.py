@@ -157,6 +157,7 @@ def test_workers_have_one_blas_thread_and_ignore_ctrl_c(pool):
 
 def test_this_process_works_too(pool):
     """--jobs 2 is this process and one worker: both run items, the results come in order."""
+    _wait_ready(pool)
     pids = list(pool(_slow_pid, range(6)))
     assert [i for i, _ in pids] == list(range(6))
     ran = {p for _, p in pids}
@@ -168,6 +169,28 @@ def test_this_process_works_too(pool):
 def _slow_pid(i):
     time.sleep(0.2)
     return i, os.getpid()
+
+
+def _wait_ready(pmap, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    while not pmap._ready():
+        assert time.monotonic() < deadline, "the worker did not start"
+        time.sleep(0.05)
+
+
+def test_items_run_here_until_a_worker_has_started():
+    """A worker still importing its modules takes no item (one queued to it could neither run here
+    nor be taken back): the first items run in this process, in order, the rest go to the worker
+    once it is ready."""
+    with ProcessMap(2, preload=("sysid.identify", "sysid.weights", "sysid.report.model_figures")) as pmap:
+        assert not pmap._ready()  # those imports take seconds
+        first = pmap(_slow_pid, range(2))
+        assert not pmap._ready() and next(first) == (0, os.getpid())
+        _wait_ready(pmap)
+        rest = list(first)  # item 1: the worker's now, or this process' while it waits
+        assert rest[0][0] == 1
+        pids = list(pmap(_slow_pid, range(6)))
+        assert [i for i, _ in pids] == list(range(6)) and len({p for _, p in pids}) == 2
 
 
 def _sigint_handler(_):
