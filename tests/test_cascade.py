@@ -164,6 +164,26 @@ def test_state_space_export_equals_the_step_by_step_controller(cascade):
     np.testing.assert_allclose(ctl.x, x, rtol=1e-9, atol=1e-12)
 
 
+def test_every_step_is_evaluate_s_saturated_or_not(cascade):
+    """step (the state space's matrices while unsaturated) against evaluate, the DSP's equations,
+    from the same state at every step, on inputs that saturate the last steps of every 20."""
+    ctl = cascade.controller()
+    lim = cascade.options.u_limit
+    rng = np.random.default_rng(1)
+    saturated = 0
+    for k in range(600):
+        if k % 20 == 0:
+            ctl.reset()  # (no plant closes the loop: the integrators would wind up for good)
+        v = rng.standard_normal(8) * (0.01 if k % 20 < 12 else 2.0)  # the window's end saturates
+        x = ctl.x
+        y_ref, x_ref = ctl.evaluate(x, v, limit=lim)
+        y = ctl.step(v)
+        saturated += bool(np.abs(y_ref).max() >= lim)
+        np.testing.assert_allclose(y, y_ref, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(ctl.x, x_ref, rtol=1e-9, atol=1e-12)
+    assert 50 < saturated < 550, saturated
+
+
 def test_saturation_and_anti_windup(cascade):
     ctl = cascade.controller()
     lim = cascade.options.u_limit

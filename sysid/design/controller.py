@@ -96,6 +96,7 @@ class CascadeController:
         self._names = tuple(name for _, names in layout for name in names)
         self.n_states = i
         self._x = np.zeros(self.n_states)
+        self._linear = None  # state_space(), made by the first step
 
     @property
     def saturate(self) -> bool:
@@ -177,9 +178,23 @@ class CascadeController:
         return np.array([u1, u2]), xn
 
     def step(self, meas):
-        """One DSP period: returns ``(u1, u2)`` and advances the state."""
-        y, self._x = self.evaluate(self._x, np.asarray(meas, float),
-                                   limit=self._cascade.options.u_limit if self._saturate else None)
+        """One DSP period: returns ``(u1, u2)`` and advances the state.
+
+        A step that does not saturate is the linear map of :meth:`state_space` (the same map as
+        :meth:`evaluate`'s, up to the order of rounding; its matrices are made once, so a
+        simulation runs at matrix-product speed); one that saturates is :meth:`evaluate`'s, with
+        the limits and the held integrators.
+        """
+        m = np.asarray(meas, float)
+        if self._linear is None:
+            self._linear = self.state_space()
+        A, B, C, D = self._linear
+        y = C @ self._x + D @ m
+        limit = self._cascade.options.u_limit if self._saturate else None
+        if limit is not None and np.abs(y).max() > limit:
+            y, self._x = self.evaluate(self._x, m, limit=limit)
+        else:
+            self._x = A @ self._x + B @ m
         return y
 
     def state_space(self):
