@@ -581,25 +581,17 @@ def _design(e, U, poles, na_max, rep_max, fir_max, st):
     return X
 
 
-def _qr_rows(blocks, n_cols, *, rows=8192):
+def _qr_rows(blocks, n_cols):
     """``R`` (``n_cols`` square) of the stacked blocks, each with its column means removed (an
-    intercept per experiment, by Frisch-Waugh-Lovell); Householder QR over about ``rows`` rows at
-    a time (short blocks gathered, long ones split), so ``R'R`` is the Gram matrix without
-    squaring the condition number."""
+    intercept per experiment, by Frisch-Waugh-Lovell); Householder QR over 8192 rows at a time,
+    so ``R'R`` is the Gram matrix without squaring the condition number."""
     R, N, n_exp = np.zeros((0, n_cols)), 0, 0
-    pending, n_pending = [], 0
     for X in blocks:
         X = X - X.mean(axis=0)
-        for lo in range(0, len(X), rows):
-            pending.append(X[lo : lo + rows])
-            n_pending += len(pending[-1])
-            if n_pending >= rows:
-                R = np.linalg.qr(np.vstack((R, *pending)), mode="r")[:n_cols]
-                pending, n_pending = [], 0
+        for lo in range(0, len(X), 8192):
+            R = np.linalg.qr(np.vstack((R, X[lo : lo + 8192])), mode="r")[:n_cols]
         N += len(X)
         n_exp += 1
-    if pending:
-        R = np.linalg.qr(np.vstack((R, *pending)), mode="r")[:n_cols]
     return np.vstack((R, np.zeros((n_cols - len(R), n_cols)))), N, n_exp
 
 
