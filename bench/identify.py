@@ -7,7 +7,8 @@ Two measurements:
    process and its worker processes, best and median of ``--repeat`` runs, for each ``--jobs``.
 2. In this process, the same command through ``sysid.cli.main`` with a progress callback that
    records when each stage (ingest, identification, figures, uncertainty, design, analysis,
-   rendering, report, writing) starts and ends, and a thread that samples this process's resident
+   rendering, report, writing) starts and ends (wall time, and this process' CPU time: what the
+   stage costs here whatever else the machine runs), and a thread that samples this process's resident
    memory every 10 ms: the time and the peak RSS per stage.  A stage that runs more than once
    (the figures, made part by part) is summed.
 
@@ -77,20 +78,21 @@ class Recorder:
                 self.peaks[self.current] = max(self.peaks.get(self.current, 0.0), _rss_mb())
 
     def __call__(self, event):
-        now = time.perf_counter()
+        now, cpu = time.perf_counter(), time.process_time()
         if event.done == 0:  # a stage (or another part of it) starts
             self.current = event.stage
-            self.spans.setdefault(event.stage, []).append([now, now])
+            self.spans.setdefault(event.stage, []).append([now, now, cpu, cpu])
         else:
             self.spans[event.stage][-1][1] = now
+            self.spans[event.stage][-1][3] = cpu
 
     def close(self):
         self._stop.set()
         self._thread.join()
 
     def table(self):
-        return [(stage, sum(b - a for a, b in parts), self.peaks.get(stage, float("nan")))
-                for stage, parts in self.spans.items()]
+        return [(stage, sum(b - a for a, b, _, _ in parts), sum(d - c for _, _, c, d in parts),
+                 self.peaks.get(stage, float("nan"))) for stage, parts in self.spans.items()]
 
 
 def per_stage(logs, jobs):
@@ -126,9 +128,9 @@ def main(argv=None):
     for jobs in args.jobs:
         rows, total = per_stage(logs, jobs)
         print(f"\nper stage, in this process (imports done), --jobs {jobs}: {total:.2f} s in all")
-        print(f"{'stage':<16}{'s':>7}{'peak RSS MB':>13}")
-        for stage, seconds, peak in rows:
-            print(f"{stage:<16}{seconds:7.2f}{peak:13.0f}")
+        print(f"{'stage':<16}{'s':>7}{'CPU s':>7}{'peak RSS MB':>13}")
+        for stage, seconds, cpu, peak in rows:
+            print(f"{stage:<16}{seconds:7.2f}{cpu:7.2f}{peak:13.0f}")
     print(f"\nthis process's peak RSS: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
 
 

@@ -85,12 +85,29 @@ def _add_common_args(p):
                    help="print nothing but errors (no summary, no progress); the results are written as usual")
 
 
+AUTO_JOBS_MAX = 4
+"""``--jobs auto`` (the default): this many processes at most (the per-log work of a few logs does not
+spread over more)."""
+
+
+def auto_jobs():
+    """The processes of ``--jobs auto``: the CPUs this process may run on, at most
+    :data:`AUTO_JOBS_MAX` (1 on a single CPU: everything in this process)."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # (not Linux)
+        cpus = os.cpu_count() or 1
+    return max(1, min(cpus, AUTO_JOBS_MAX))
+
+
 def _jobs(text):
-    """argparse type of --jobs: a whole number of processes, 1 to 256."""
+    """argparse type of --jobs: ``auto`` or a whole number of processes, 1 to 256."""
+    if text == "auto":
+        return text
     try:
         n = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number of processes, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected 'auto' or a whole number of processes, got {text!r}") from None
     if not 1 <= n <= 256:
         raise argparse.ArgumentTypeError(f"expected a number of processes from 1 to 256, got {text!r}")
     return n
@@ -98,8 +115,9 @@ def _jobs(text):
 
 def _add_work_args(p, what):
     """--jobs, --scheduler, --scheduler-timeout and --progress: the commands with per-log work."""
-    p.add_argument("--jobs", type=_jobs, default=1, metavar="N",
-                   help=f"{what} in N local processes (default 1: in this one); the results are the same")
+    p.add_argument("--jobs", type=_jobs, default="auto", metavar="N",
+                   help=f"{what} in N local processes (1: in this one; default auto: one per CPU, at most "
+                        f"{AUTO_JOBS_MAX}, here {auto_jobs()}); the results are the same")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help=f"{what} on the Dask cluster of this scheduler (tcp://HOST:PORT; needs pip install "
                         "sysid[dask], and the workers must see the logs at the same paths)")
@@ -114,7 +132,7 @@ def _work_map(args, *preload):
     """The map of --jobs / --scheduler for the per-log work (a context manager; None: serial).  An
     unreachable scheduler is bad input, reported before any work."""
     jobs, scheduler = getattr(args, "jobs", 1), getattr(args, "scheduler", None)
-    if scheduler is not None and jobs != 1:
+    if scheduler is not None and jobs not in (1, "auto"):
         raise InputError(f"--jobs {jobs} and --scheduler exclude each other (the cluster's workers do the work); "
                          "give one of them")
     if scheduler is not None:
@@ -122,6 +140,7 @@ def _work_map(args, *preload):
             return DaskMap(scheduler, timeout=args.scheduler_timeout)
         except InputError as exc:
             raise InputError(f"--scheduler {scheduler}: {exc}") from None
+    jobs = auto_jobs() if jobs == "auto" else jobs
     if jobs > 1:
         return ProcessMap(jobs, preload=preload)
     return contextlib.nullcontext()

@@ -207,8 +207,10 @@ class ProcessMap:
                 f.cancel()
 
     def close(self, *, terminate=False):
-        """End the workers: after their current tasks, or at once with ``terminate``."""
+        """End the workers: after their current tasks, or at once with ``terminate`` (also when a
+        worker is still starting: its imports are not waited for)."""
         ex = self._executor
+        terminate = terminate or not all(f.done() for f in getattr(self, "_started", ()))
         if terminate:
             for p in list((getattr(ex, "_processes", None) or {}).values()):
                 with contextlib.suppress(Exception):

@@ -86,7 +86,7 @@ def test_the_valid_keys_are_the_parsers_options():
     ("fill-gaps", ["linear", "lin", "none"]),
     ("weight-order", ["1", "4", "2.0"]),
     ("yaw-delay", ["estimate", "0.01", "-1", "soon"]),
-    ("jobs", ["1", "0", "300", "2"]),
+    ("jobs", ["1", "0", "300", "2", "auto", "Auto"]),
     ("robot", ["nxtway_gs", "segway"]),
     ("scheduler-timeout", ["5", "0", "nan"]),
 ])
