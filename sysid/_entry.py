@@ -73,8 +73,20 @@ def _interrupted_line():
     return message() if message is not None else "interrupted: nothing written"
 
 
+def _discard_prestarted():
+    """End the workers of :func:`_prestart` that no command took (see
+    :func:`sysid.parallel.discard_prestarted`)."""
+    parallel = sys.modules.get("sysid.parallel")
+    if parallel is not None:
+        try:
+            parallel.discard_prestarted()
+        except Exception:  # noqa: BLE001 - ending anyway: the workers die with this process
+            pass
+
+
 def _end_now():
     """One line (unless the command has said it) and exit 130, at once."""
+    _discard_prestarted()
     _flush_stdout()
     if _state["code"] != 130 and not getattr(_cli(), "_INTERRUPT_REPORTED", False):
         _say(_interrupted_line())
@@ -127,6 +139,7 @@ def _exit(code):
     """Flush and end the process now (no interpreter shutdown, see the module docstring)."""
     _state["code"] = code
     _state["phase"] = _DONE
+    _discard_prestarted()
     _flush_stdout()
     try:
         sys.stderr.flush()
@@ -146,7 +159,34 @@ def _exit_code(exc):
     return 1
 
 
+def _prestart(name, argv):
+    """identify's worker processes (``--jobs``, default auto), started before the workbench is
+    imported, so that their imports overlap this process' (:func:`sysid.parallel.prestart`; the
+    command takes them if its options want them, and ends them otherwise)."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    if name == "main":
+        if not args or args[0] != "identify":
+            return
+        args = args[1:]
+    if any(a in ("-h", "--help", "--version") or a.startswith("--scheduler") for a in args):
+        return
+    jobs = "auto"
+    for i, a in enumerate(args):
+        if a == "--jobs" and i + 1 < len(args):
+            jobs = args[i + 1]
+        elif a.startswith("--jobs="):
+            jobs = a.partition("=")[2]
+    from . import parallel
+
+    if jobs == "auto":
+        jobs = parallel.auto_jobs()
+    elif not jobs.isdigit() or not 2 <= int(jobs) <= 256:
+        return  # 1, or not a number of processes (the command says so)
+    parallel.prestart(int(jobs), preload=parallel.IDENTIFY_PRELOAD)
+
+
 def _call(name, argv=None):
+    _prestart(name, argv)
     from . import cli  # a Ctrl-C while importing ends the process (see the module docstring)
 
     try:

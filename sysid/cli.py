@@ -45,7 +45,7 @@ from .io import ReadOptions, read_logs
 from .io.logs import FILL_METHODS
 from .io.models_json import load_models, load_models_from_identification, load_signal_levels
 from .io.output import MARKER, check_out_dir, figure_png, write_results
-from .parallel import CONNECT_TIMEOUT, DaskMap, ProcessMap
+from .parallel import AUTO_JOBS_MAX, CONNECT_TIMEOUT, IDENTIFY_PRELOAD, DaskMap, ProcessMap, auto_jobs, take_prestarted
 from .progress import Stage
 from .report import model_figures, plot_uncertainty, render_report
 from .synthesis import synthesize
@@ -85,21 +85,6 @@ def _add_common_args(p):
                    help="print nothing but errors (no summary, no progress); the results are written as usual")
 
 
-AUTO_JOBS_MAX = 4
-"""``--jobs auto`` (the default): this many processes at most (the per-log work of a few logs does not
-spread over more)."""
-
-
-def auto_jobs():
-    """The processes of ``--jobs auto``: the CPUs this process may run on, at most
-    :data:`AUTO_JOBS_MAX` (1 on a single CPU: everything in this process)."""
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # (not Linux)
-        cpus = os.cpu_count() or 1
-    return max(1, min(cpus, AUTO_JOBS_MAX))
-
-
 def _jobs(text):
     """argparse type of --jobs: ``auto`` or a whole number of processes, 1 to 256."""
     if text == "auto":
@@ -130,19 +115,21 @@ def _add_work_args(p, what):
 
 def _work_map(args, *preload):
     """The map of --jobs / --scheduler for the per-log work (a context manager; None: serial).  An
-    unreachable scheduler is bad input, reported before any work."""
+    unreachable scheduler is bad input, reported before any work.  A map the console script
+    started before its imports (:func:`sysid.parallel.prestart`) is taken if it fits, else closed."""
     jobs, scheduler = getattr(args, "jobs", 1), getattr(args, "scheduler", None)
     if scheduler is not None and jobs not in (1, "auto"):
         raise InputError(f"--jobs {jobs} and --scheduler exclude each other (the cluster's workers do the work); "
                          "give one of them")
+    jobs = auto_jobs() if jobs == "auto" else jobs
+    prestarted = take_prestarted(jobs if scheduler is None else 0, preload)
     if scheduler is not None:
         try:
             return DaskMap(scheduler, timeout=args.scheduler_timeout)
         except InputError as exc:
             raise InputError(f"--scheduler {scheduler}: {exc}") from None
-    jobs = auto_jobs() if jobs == "auto" else jobs
     if jobs > 1:
-        return ProcessMap(jobs, preload=preload)
+        return prestarted or ProcessMap(jobs, preload=preload)
     return contextlib.nullcontext()
 
 
@@ -418,7 +405,7 @@ class _Rendering:
 def _cmd_identify(args, out):
     check_out_dir(args.out)
     _check_design_options(args)
-    with _work_map(args, "sysid.io.logs", "sysid.identify", "sysid.weights", "sysid.io.output") as args.work_map:
+    with _work_map(args, *IDENTIFY_PRELOAD) as args.work_map:
         files = _identify_files(args, out)
     _write(args.out, files, out, progress=getattr(args, "on_progress", None))
     return 0

@@ -31,7 +31,8 @@ import signal
 import sys
 import threading
 
-__all__ = ["serial", "ProcessMap", "DaskMap", "DASK_MISSING", "CONNECT_TIMEOUT"]
+__all__ = ["serial", "ProcessMap", "DaskMap", "DASK_MISSING", "CONNECT_TIMEOUT", "prestart", "take_prestarted", "discard_prestarted", "IDENTIFY_PRELOAD",
+           "AUTO_JOBS_MAX", "auto_jobs"]
 
 serial = builtins.map
 """The serial map (this process, one item after the other): the builtin :func:`map`."""
@@ -75,12 +76,12 @@ def _noop():
     return None
 
 
-def _init_worker(preload):
+def _init_worker(preload, parent):
     """A worker process: no Ctrl-C (the caller's), one BLAS thread, the work's modules imported."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):  # (POSIX)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked while it was started
-    _die_with_parent()
+    _die_with_parent(parent)
     for var in _BLAS_THREADS:  # before numpy and scipy load their BLAS (nothing heavy is imported yet)
         os.environ[var] = "1"
     for name in preload:
@@ -90,9 +91,11 @@ def _init_worker(preload):
     threadpool_limits(limits=1)  # the BLAS libraries loaded anyway (belt and braces)
 
 
-def _die_with_parent():
-    """Linux: the kernel ends the worker when the process that started it ends (even by SIGKILL), so
-    that no orphan is left to fail on its closed pipe.  Elsewhere nothing is done."""
+def _die_with_parent(parent):
+    """Linux: the kernel ends the worker when the process that started it (pid ``parent``) ends
+    (even by SIGKILL), so that no orphan is left waiting on a queue whose writing end it holds
+    itself.  A parent that ended while the worker was starting, before the request, is caught by
+    the check after it.  Elsewhere nothing is done."""
     if not sys.platform.startswith("linux"):
         return
     try:
@@ -101,7 +104,9 @@ def _die_with_parent():
         PR_SET_PDEATHSIG = 1
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
     except (OSError, AttributeError):
-        pass
+        return
+    if os.getppid() != parent:
+        os._exit(0)
 
 
 @contextlib.contextmanager
@@ -158,8 +163,9 @@ class ProcessMap:
         if not (isinstance(jobs, int) and jobs >= 2):
             raise ValueError(f"jobs must be an integer >= 2 (1 is the serial map), got {jobs!r}")
         self.jobs = jobs
+        self.preload = tuple(preload)
         self._executor = ProcessPoolExecutor(max_workers=jobs - 1, mp_context=get_context("spawn"),
-                                             initializer=_init_worker, initargs=(tuple(preload),))
+                                             initializer=_init_worker, initargs=(tuple(preload), os.getpid()))
         try:
             with _sigint_blocked():  # each submit starts a worker until there are ``jobs - 1``
                 self._started = [self._executor.submit(_noop) for _ in range(jobs - 1)]
@@ -222,6 +228,54 @@ class ProcessMap:
 
     def __exit__(self, exc_type, exc, tb):
         self.close(terminate=exc_type is not None)  # an error or Ctrl-C: running tasks are not waited for
+
+
+AUTO_JOBS_MAX = 4
+"""``--jobs auto`` (the default): this many processes at most (the per-log work of a few logs does not
+spread over more)."""
+
+
+def auto_jobs():
+    """The processes of ``--jobs auto``: the CPUs this process may run on, at most
+    :data:`AUTO_JOBS_MAX` (1 on a single CPU: everything in this process)."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # (not Linux)
+        cpus = os.cpu_count() or 1
+    return max(1, min(cpus, AUTO_JOBS_MAX))
+
+
+IDENTIFY_PRELOAD = ("sysid.io.logs", "sysid.identify", "sysid.weights", "sysid.io.output")
+"""The modules of identify's work units, which its workers import when they start."""
+
+_PRESTARTED = []  # the ProcessMap of prestart(), until take_prestarted() takes it
+
+
+def prestart(jobs, *, preload=()):
+    """Start a :class:`ProcessMap` now, for a command that will open one after its own imports
+    (the console scripts call it before they import the workbench, so that the workers' imports
+    overlap the caller's instead of following them); :func:`take_prestarted` hands it over."""
+    if jobs >= 2 and not _PRESTARTED:
+        _PRESTARTED.append(ProcessMap(jobs, preload=preload))
+
+
+def discard_prestarted():
+    """End the map of :func:`prestart` if no command took it (before the process exits: its
+    queues' semaphores are released, which the resource tracker would otherwise report as leaked)."""
+    while _PRESTARTED:
+        _PRESTARTED.pop().close(terminate=True)
+
+
+def take_prestarted(jobs, preload):
+    """The map of :func:`prestart` if it has ``jobs`` processes and imports ``preload`` (then
+    it is the caller's to close), else None; one that does not fit is closed."""
+    if not _PRESTARTED:
+        return None
+    pmap = _PRESTARTED.pop()
+    if pmap.jobs == jobs and pmap.preload == tuple(preload):
+        return pmap
+    pmap.close(terminate=True)
+    return None
 
 
 class DaskMap:

@@ -336,3 +336,32 @@ def _running(pid):
         return (Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]) != "Z"
     except OSError:
         return False
+
+
+def test_a_prestarted_map_is_taken_when_it_fits_and_ended_otherwise():
+    """The console scripts start identify's workers before their own imports (parallel.prestart):
+    the command takes that map when its jobs and preload are the ones it wants; another is ended."""
+    parallel.prestart(2, preload=("sysid.io.logs",))
+    pmap = parallel.take_prestarted(2, ("sysid.io.logs",))
+    try:
+        assert isinstance(pmap, ProcessMap) and parallel.take_prestarted(2, ("sysid.io.logs",)) is None
+        assert list(pmap(abs, [-1, -2])) == [1, 2]
+    finally:
+        pmap.close()
+    parallel.prestart(2, preload=("sysid.io.logs",))
+    workers = list(parallel._PRESTARTED[0]._executor._processes.values())
+    assert parallel.take_prestarted(3, ("sysid.io.logs",)) is None  # not the map wanted: ended
+    parallel.prestart(2, preload=())
+    parallel.discard_prestarted()
+    assert parallel._PRESTARTED == []
+    for w in workers:
+        w.join(10)
+        assert not w.is_alive()
+
+
+def test_a_worker_whose_caller_ended_while_it_started_exits():
+    """PR_SET_PDEATHSIG asked for after the caller has gone would never fire: the worker checks."""
+    code = ("import os, sys; from sysid import parallel; "
+            "parallel._die_with_parent(os.getppid() + 1); print('still here')")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0 and "still here" not in res.stdout
