@@ -24,7 +24,8 @@ from sysid.errors import InputError
 from sysid.identify import identify
 from sysid.sim import ExperimentConfig, SAMPLE_FAULTS, simulate
 from sysid.sim.linear import planar_measurement_model
-from sysid.synthesis import PerformanceRule, optimal_gamma, synthesize
+from sysid.synthesis import DesignUncertainty, PerformanceRule, actuator_weight, optimal_gamma, synthesize
+from sysid.synthesis.plant import _bilinear_tf
 from sysid.synthesis.dk import closed_loop_mu, fit_dscale
 from sysid.synthesis.hinf import d2w, hinf_norm, lft, norm_grid
 from sysid.weights import model_weights
@@ -220,10 +221,10 @@ def test_mu_on_the_twin_linearised_and_nonlinear(case):
     assert np.max(np.abs(np.concatenate((out["u1"], out["u2"])))) <= 50.0
 
 
-@pytest.mark.xfail(strict=True, reason="measured: the synthesised controllers hold 4-6 of 40 copies at +-40 % "
-                   "with one or two samples of extra actuation delay, the derived cascade 22-26: the identified "
-                   "weights do not cover the extra delay, and the synthesis pushes the loop to where they are "
-                   "small (see the README's comparison)")
+@pytest.mark.xfail(strict=True, reason="measured: with the default (identified weights only) the synthesised "
+                   "controllers hold 4 of 40 copies at +-40 % with one or two samples of extra actuation delay, the "
+                   "derived cascade 22-26; with delay_allowance=2, gain_allowance=0.4 they hold 6-9 (see the "
+                   "README's comparison)")
 def test_mu_holds_more_of_the_physical_family_than_the_cascade(case):
     """Against the derived cascade on the same 40 copies at +-40 % (family_robustness, seed 0)."""
     fam = {k: family_robustness(v, case.robot, spreads=(0.4,), copies=40).result(0.4).fraction_stable
@@ -260,3 +261,54 @@ def test_models_the_controller_does_not_feed_back_are_named_so(case):
     assert "e+14" not in rs.summary() and "round-off" in rs.summary()
     # the cascade feeds every model back: no such group
     assert all(g.name != NOT_FED_BACK_NAME for g in case.robust["cascade"].groups)
+
+
+# ---------------------------------------------------------------------------------------------- design uncertainty
+
+
+def test_actuator_weight_covers_gain_and_delay_error():
+    """Against the closed form: on a grid 5x finer than the fit's, and offset from it, the discretised
+    weight is at least |(1 + r) e^{-j w d T0} - 1| (the error of a gain 1 + r with d periods of extra
+    delay) at every frequency up to Nyquist, and the weight is stable and minimum phase."""
+    T0 = 0.005
+    for du in (DesignUncertainty(), DesignUncertainty(1.0, 0.2, 1), DesignUncertainty(0.0, 0.4, 2)):
+        W = actuator_weight(du, T0)
+        assert np.all(np.roots(W["denominator"]).real < 0) and np.all(np.roots(W["numerator"]).real < 0)
+        assert W["check"]["min_ratio"] >= 1 - 1e-9
+        w = np.logspace(-3.01, np.log10(np.pi / T0) - 1e-4, 2003)
+        numd, dend = _bilinear_tf(W["numerator"], W["denominator"], T0)
+        z = np.exp(1j * w * T0)
+        mag = np.abs(np.polyval(numd, z) / np.polyval(dend, z))
+        for k in (1 - du.gain_spread, 1 + du.gain_spread):
+            assert np.all(mag >= np.abs(k * np.exp(-1j * w * du.delay_samples * T0) - 1) * (1 - 2e-3))
+
+
+def test_design_uncertainty_is_checked(case):
+    """Against the documented ranges (InputError, a ValueError)."""
+    for kw in ({"delay_allowance": -1.0}, {"gain_allowance": 1.0}, {"gain_allowance": float("nan")},
+               {"allowance_order": 0}, {"allowance_order": 2.5}, {"delay_allowance": True}):
+        with pytest.raises(InputError, match="DesignUncertainty"):
+            synthesize(case.models, case.weights, method="hinf", levels=case.levels, **kw)
+    with pytest.raises(InputError, match="tracking"):
+        PerformanceRule(tracking="estimated")
+    assert issubclass(InputError, ValueError)
+
+
+def test_allowance_adds_the_actuator_channel(case):
+    """With an allowance the forward plant carries the actuator channel (the weight in controller.json),
+    the design stabilises the nominal models and the twin's linearisation, and the achieved gamma holds
+    on a finer grid than the synthesis' check."""
+    if case.robot != "nxtway_gs":
+        pytest.skip("one robot suffices (a synthesis with the allowance takes seconds)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        s = synthesize(case.models, case.weights, method="hinf", levels=case.levels, delay_allowance=2.0,
+                       gain_allowance=0.4)
+    assert s.forward.problem.channels == ("tilt", "motor", "actuator")
+    du = json.loads(json.dumps(s.to_dict()))["synthesis"]["derivation"]["design_uncertainty"]
+    assert du["asked"] == {"delay_samples": 2.0, "gain_spread": 0.4, "order": 2}
+    assert du["weight"]["check"]["min_ratio"] >= 1 - 1e-9 and du["robust_stability_mu"] > 0
+    assert analysis_loop(s).stable and s.close_on(planar_measurement_model(case.robot)).stable
+    P, K = s.forward.problem.P, s.forward.full
+    cl = lft((P.A, P.B, P.C, P.D), K.system, ncon=1, nmeas=s.forward.problem.nmeas)
+    assert hinf_norm(*cl, P.dt, norm_grid(P.dt, n=6000, w_min=1e-5))[0] <= K.gamma * (1 + 1e-6)

@@ -11,8 +11,8 @@ performance rule), :mod:`sysid.synthesis.hinf` (the w-plane synthesis and its ch
 from .controller import ANTI_WINDUP, METHODS, SynthesizedController, SynthesizedRuntime, synthesize
 from .dk import DKResult, dk_iteration, fit_dscale
 from .hinf import HinfResult, hinf_controller, optimal_gamma
-from .plant import PerformanceRule, Problem, forward_problem, yaw_problem
+from .plant import DesignUncertainty, PerformanceRule, Problem, actuator_weight, forward_problem, yaw_problem
 
 __all__ = ["ANTI_WINDUP", "METHODS", "SynthesizedController", "SynthesizedRuntime", "synthesize", "DKResult",
-           "dk_iteration", "fit_dscale", "HinfResult", "hinf_controller", "optimal_gamma", "PerformanceRule",
+           "dk_iteration", "fit_dscale", "HinfResult", "hinf_controller", "optimal_gamma", "DesignUncertainty", "actuator_weight", "PerformanceRule",
            "Problem", "forward_problem", "yaw_problem"]

@@ -10,6 +10,11 @@ theta2_dot] -> psi_odo`` through the identified yaw-rate model, its last state t
 (:func:`~sysid.synthesis.hinf.hinf_controller`, the D-K iteration's first step); ``"mu"`` -- the
 D-K iteration's best (:func:`~sysid.synthesis.dk.dk_iteration`).
 
+Design uncertainty: the forward part is designed robust to the identified weights and to the
+actuation allowance of :class:`~sysid.synthesis.plant.DesignUncertainty` (``delay_allowance``
+periods of extra delay with a gain within ``1 +- gain_allowance``; off by default); the yaw part
+to its identified weights.  The analysis' mu is computed with the identified weights alone.
+
 Reduction: each part is reduced by the discrete balanced truncation with matched DC gain
 (:func:`sysid.design.balanced_reduction`, unstable modes kept) to the lowest order whose loop on
 its generalised plant is stable, and whose robust-stability mu peak (the channels alone) and
@@ -35,7 +40,8 @@ import numpy as np
 from ..errors import InputError, check_choice
 from .dk import DKResult, closed_loop_mu, dk_grid, dk_iteration
 from .hinf import HinfResult, hinf_norm, lft
-from .plant import FORWARD_MEASUREMENTS, PerformanceRule, Problem, forward_problem, yaw_odometry, yaw_problem
+from .plant import (FORWARD_MEASUREMENTS, DesignUncertainty, PerformanceRule, Problem, actuator_weight,
+                    forward_problem, yaw_odometry, yaw_problem)
 
 __all__ = ["METHODS", "ANTI_WINDUP", "SynthesisPart", "YawPart", "SynthesizedController", "SynthesizedRuntime",
            "synthesize"]
@@ -391,7 +397,8 @@ class SynthesizedRuntime:
 def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: float | None = None,
                rule: PerformanceRule | None = None, reduce: bool = True, reduction_tolerance: float = 0.05,
                min_order: int = 1, dscale_order: int = 2, max_iter: int = 6,
-               gamma_factor: float = 1.1) -> SynthesizedController:
+               gamma_factor: float = 1.1, delay_allowance: float = 0.0, gain_allowance: float = 0.0,
+               allowance_order: int = 2) -> SynthesizedController:
     """Synthesise an H-infinity or mu controller from the identified models and their uncertainty weights.
 
     Parameters
@@ -421,10 +428,25 @@ def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: flo
         Most D-K iterations (``"mu"``).
     gamma_factor : float
         Sub-optimality of each H-infinity step (> 1).
+    delay_allowance : float
+        Unmodelled actuation delay the forward part is designed robust to, periods of ``T0`` (>= 0;
+        :class:`~sysid.synthesis.plant.DesignUncertainty`; the physical family's copies have one or
+        two samples more than the identified models).  Default 0: no actuator channel (with 2 and
+        ``gain_allowance`` 0.4 on the twin's logs the designs held 6-9 of the family's 40 copies
+        instead of 4 but did not track the twin's wheel-angle step within 12 s; see the README).
+    gain_allowance : float
+        Relative gain spread of the actuation allowed with it (0 <= r < 1; the family's +-40 %
+        parameter spread moves the models' low-frequency gain by 0.3 for the median copy and 0.6
+        for the 90th percentile).  Default 0.
+    allowance_order : int
+        Order of the allowance's rational overbound (1-4).
 
     Returns
     -------
     SynthesizedController
+        ``derivation["design_uncertainty"]`` states the allowance asked, the one achieved (the
+        back-off: when no controller exists for the full allowance, it is scaled by 1/2, 1/4 and 0
+        in turn) and the actuator weight with its check.
 
     Raises
     ------
@@ -438,6 +460,7 @@ def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: flo
     from ..design.realize import cancel_common_factors
 
     check_choice("method", method, METHODS)
+    design = DesignUncertainty(delay_allowance, gain_allowance, allowance_order)
     rule = rule or PerformanceRule()
     if not 0 <= reduction_tolerance < 1:
         raise InputError(f"reduction_tolerance must be in [0, 1), got {reduction_tolerance!r}")
@@ -453,9 +476,20 @@ def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: flo
     w_psi = rule.psi_bandwidth or dr.yaw_bandwidth
     opts = dict(reduce=reduce, tolerance=reduction_tolerance, min_order=min_order, dscale_order=dscale_order,
                 max_iter=max_iter, gamma_factor=gamma_factor)
-    fp = forward_problem(models, weights, levels=derived.derivation["signal_levels"], u_limit=o.u_limit,
-                         bandwidth=w_theta, rule=rule, sigma_factor=sigma)
-    forward = _part(fp, method, **opts)
+    forward, failures = None, []
+    for scale in ((1.0, 0.5, 0.25, 0.0) if design.active else (0.0,)):
+        du = design.scaled(scale)
+        act = actuator_weight(du, models["tilt"].Ts) if du.active else None
+        fp = forward_problem(models, weights, levels=derived.derivation["signal_levels"], u_limit=o.u_limit,
+                             bandwidth=w_theta, rule=rule, sigma_factor=sigma, actuator=act)
+        try:
+            forward = _part(fp, method, **opts)
+        except ArithmeticError as exc:
+            failures.append({"scale": scale, "error": str(exc)})
+            continue
+        break
+    if forward is None:
+        raise ArithmeticError(f"the synthesis found no controller: {failures[-1]['error']}")
     yaw = None
     if all(k in models for k in _YAW_MODELS):
         yp = yaw_problem(models, weights, u_limit=o.u_limit, bandwidth=w_psi, rule=rule)
@@ -464,5 +498,13 @@ def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: flo
            "theta_bandwidth_rule": ("given" if rule.theta_bandwidth else
                                     "the derived cascade's wheel-angle crossover: Kp of PID_theta"),
            "psi_bandwidth_rad_s": w_psi if yaw else None, "sigma_factor": sigma,
-           "signal_levels": derived.derivation["signal_levels"], "u_limit": o.u_limit}
+           "signal_levels": derived.derivation["signal_levels"], "u_limit": o.u_limit,
+           "design_uncertainty": {
+               "asked": design.to_dict(), "achieved": du.to_dict(), "scale": scale, "backoff": failures,
+               "weight": None if act is None else {k: act[k] for k in ("numerator", "denominator", "check")},
+               "rule": ("the forward part is robust to the identified tilt and motor weights and, at the same "
+                        "time, to an input-multiplicative perturbation of the duty covering a gain within "
+                        "1 +- gain_spread with up to delay_samples periods of extra delay; when no controller "
+                        "exists, the allowance is scaled by 1/2, 1/4, 0 in turn"),
+               "robust_stability_mu": forward.reduction.get("rs_mu")}}
     return SynthesizedController(fp.T0, method, o, models, forward, yaw, rule, how)

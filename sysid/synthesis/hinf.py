@@ -23,6 +23,14 @@ width of ``gamma_tol`` (it agrees with ``hinfsyn``'s optimum to that, checked by
 controller used is the sub-optimal one at ``gamma_factor`` times the optimum, well conditioned.
 The achieved closed-loop H-infinity norm is checked on a frequency grid of the discrete loop
 (:func:`hinf_norm`).
+
+Where SB10AD finds no controller in the w-plane at a gamma, SLICOT's discrete routine SB10DD is
+tried on the discrete plant itself (no transform), and its controller accepted only when the
+discrete loop is stable and its norm on the grid is within gamma.  The forward plant with the
+actuator channel (:mod:`sysid.synthesis.plant`) needs it: with the tilt model's output-form
+channel and an input-form channel at the duty, SB10AD reported "not admissible" (INFO 6) at
+every gamma from 1 to 1e4 and every constant scaling of the channels tried, while SB10DD returns
+stabilising controllers (measured on the twin's logs).
 """
 
 from __future__ import annotations
@@ -156,10 +164,30 @@ def _attempt(P, Pw, gamma, ncon, nmeas):
     try:
         out = sb10ad(Aw.shape[0], Bw.shape[1], Cw.shape[0], ncon, nmeas, gamma, Aw, Bw, Cw, Dw, job=4, actol=_ACTOL)
     except (ValueError, ArithmeticError):  # slycot's SlycotArithmeticError: no controller at this gamma
+        out = None
+    if out is not None:
+        K = w2d(*out[1:5], float(P.dt))
+        cl = lft((P.A, P.B, P.C, P.D), K, ncon=ncon, nmeas=nmeas)
+        if np.all(np.isfinite(cl[0])) and np.abs(np.linalg.eigvals(cl[0])).max() < 1:
+            return K, cl
+    return _attempt_discrete(P, gamma, ncon, nmeas)
+
+
+def _attempt_discrete(P, gamma, ncon, nmeas):
+    """SB10DD on the discrete plant itself, when SB10AD found nothing in the w-plane: accepted only when
+    the loop is stable and its norm on the check grid is within ``gamma`` (SB10DD's own tests pass
+    controllers whose loops are not, on these ill-conditioned plants)."""
+    from slycot import sb10dd
+
+    try:
+        out = sb10dd(P.nstates, P.ninputs, P.noutputs, ncon, nmeas, gamma, P.A, P.B, P.C, P.D)
+    except (ValueError, ArithmeticError):
         return None
-    K = w2d(*out[1:5], float(P.dt))
+    K = tuple(np.atleast_2d(np.asarray(x, float)) for x in out[1:5])
     cl = lft((P.A, P.B, P.C, P.D), K, ncon=ncon, nmeas=nmeas)
     if not np.all(np.isfinite(cl[0])) or np.abs(np.linalg.eigvals(cl[0])).max() >= 1:
+        return None
+    if hinf_norm(*cl, float(P.dt))[0] > gamma * 1.001:
         return None
     return K, cl
 

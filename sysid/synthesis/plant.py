@@ -27,10 +27,28 @@ diagonal scaling ``G_k``), but H-infinity is not: in input form the tilt weight'
 s = 0 (1257 on the NXTway's logs, where the tilt model's zero at z = 1 makes the relative error
 grow) meets the motor channel's input at DC and bounds gamma from below by it.
 
+Design uncertainty (:class:`DesignUncertainty`): besides the identified channels, the forward
+plant carries an ``actuator`` channel, one input-multiplicative perturbation of the duty common to
+both forward models, ``u_act = u (1 + W_a Delta_a)`` (input form: ``z_actuator = W_a u``, ``w_actuator``
+added to ``u``).  ``|W_a|`` overbounds, on the unit circle at ``T0``, the error of a gain within
+``1 +- gain_spread`` combined with up to ``delay_samples`` periods of unmodelled actuation delay,
+``max over the band below w of |(1 + r) e^{-j w d T0} - 1|`` (the larger gain is the worse one;
+the envelope is taken non-decreasing so that a low-order high-pass covers it).  The weight is a
+stable minimum-phase rational function fitted to that envelope in log magnitude and lifted by
+the largest ratio on a 400-point grid up to Nyquist, so it covers it there (verified,
+:func:`actuator_weight`).  The identified weights are not changed: the design is robust to them
+*and* to the allowance; the analysis' mu keeps the identified weights alone.
+
 Performance weights (:class:`PerformanceRule`; the derived preset's rules,
 :mod:`sysid.design.presets`):
 
-- tracking ``z_e = W_e (r - y)``, ``W_e(s) = (s / M_s + w_b) / (s + eps w_b)``: ``|S| <= 1/|W_e|``
+- tracking ``z_e = W_e (r - y)``, ``y`` the true angle (``tracking="true"``, the default) or the
+  measured one, noise included (``"measured"``).  With the true angle the measurement noise alone
+  bounds the optimal gamma by ``W_e(0) n_theta`` whatever the controller (4.68 on the NXTway's
+  logs: a 1e-3 relative error asked of an angle measured to 5e-3 rad; the forward optimum, 4.82,
+  is that bound), so every uncertainty channel is slack below it and the D-K iteration cannot
+  lower the robust-performance peak, which sits at DC.  ``"measured"`` removes that bound (the
+  integral action then zeroes the measured error); ``W_e(s) = (s / M_s + w_b) / (s + eps w_b)``: ``|S| <= 1/|W_e|``
   is the target: below ``w_b`` the error is ``eps`` times the reference or less, the sensitivity
   peak at most ``M_s``.  ``w_b`` is the target bandwidth: for ``theta`` the derived cascade's
   wheel-angle crossover (``Kp`` of PID_theta, ``pid_bandwidth_ratio`` times the theta_dot loop's
@@ -53,11 +71,13 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import signal
 
-from ..errors import InputError
+from ..errors import InputError, check_choice
 
-__all__ = ["PerformanceRule", "Problem", "forward_problem", "yaw_problem", "FORWARD_MEASUREMENTS",
+__all__ = ["PerformanceRule", "DesignUncertainty", "actuator_weight", "allowance_envelope", "Problem", "forward_problem", "yaw_problem", "FORWARD_MEASUREMENTS",
            "YAW_MEASUREMENTS"]
 
+TRACKING = ("true", "measured")
+"""What ``z_e`` tracks (:attr:`PerformanceRule.tracking`)."""
 FORWARD_MEASUREMENTS = ("r_theta", "theta", "theta_dot", "phi_dot")
 """Inputs of the forward part of the controller, in order."""
 YAW_MEASUREMENTS = ("r_psi", "psi_odo")
@@ -80,6 +100,9 @@ class PerformanceRule:
         ``w_b`` of the yaw angle, rad/s; None: the derived preset's ``yaw_bandwidth``.
     sigma_factor : float or None
         Bryson maxima ``x_max = sigma_factor sigma_x``; None: the derived preset's.
+    tracking : {"true", "measured"}
+        The tracked angle in ``z_e``: the true one (default) or the measured one, noise included
+        (module docstring).
     """
 
     sensitivity_peak: float = 2.0
@@ -87,10 +110,12 @@ class PerformanceRule:
     theta_bandwidth: float | None = None
     psi_bandwidth: float | None = None
     sigma_factor: float | None = None
+    tracking: str = "true"
 
     def __post_init__(self):
+        check_choice("PerformanceRule.tracking", self.tracking, TRACKING)
         for name, v in asdict(self).items():
-            if v is None and name in ("theta_bandwidth", "psi_bandwidth", "sigma_factor"):
+            if name == "tracking" or (v is None and name in ("theta_bandwidth", "psi_bandwidth", "sigma_factor")):
                 continue
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise InputError(f"PerformanceRule.{name} must be a positive number, got {v!r}")
@@ -99,6 +124,92 @@ class PerformanceRule:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+@dataclass(frozen=True)
+class DesignUncertainty:
+    """The allowance the synthesis is robust to besides the identified uncertainty (module docstring).
+
+    Attributes
+    ----------
+    delay_samples : float
+        Unmodelled actuation delay allowed, periods of ``T0`` (>= 0; the physical family adds one or
+        two samples).
+    gain_spread : float
+        Relative low-frequency gain spread of the actuation, ``0 <= r < 1`` (the duty's gain within
+        ``1 +- r``).
+    order : int
+        Order of the rational overbound of the allowance (1-4).
+    """
+
+    delay_samples: float = 2.0
+    gain_spread: float = 0.4
+    order: int = 2
+
+    def __post_init__(self):
+        for name in ("delay_samples", "gain_spread"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise InputError(f"DesignUncertainty.{name} must be a non-negative number, got {v!r}")
+        if not self.gain_spread < 1:
+            raise InputError(f"DesignUncertainty.gain_spread must be below 1 (a gain that may vanish cannot be "
+                             f"stabilised), got {self.gain_spread!r}")
+        if isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer)) or not 1 <= self.order <= 4:
+            raise InputError(f"DesignUncertainty.order must be an integer 1-4, got {self.order!r}")
+
+    @property
+    def active(self) -> bool:
+        return self.delay_samples > 0 or self.gain_spread > 0
+
+    def scaled(self, scale: float) -> "DesignUncertainty":
+        """The allowance times ``scale`` (delay and gain spread both; the back-off of :func:`synthesize`)."""
+        return DesignUncertainty(self.delay_samples * scale, self.gain_spread * scale, self.order)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def allowance_envelope(omega, T0, design: DesignUncertainty):
+    """``max over w' <= w of |(1 + r) e^{-j w' d T0} - 1|`` at ``omega`` (rad/s, increasing): the error of a
+    gain within ``1 +- r`` and up to ``d`` periods of extra delay (module docstring)."""
+    omega = np.asarray(omega, float)
+    err = np.abs((1 + design.gain_spread) * np.exp(-1j * omega * design.delay_samples * T0) - 1)
+    return np.maximum.accumulate(err)
+
+
+def actuator_weight(design: DesignUncertainty, T0: float, *, n: int = 400) -> dict:
+    """The actuator channel's weight: a stable minimum-phase continuous ``W_a(s)`` whose bilinear
+    discretisation at ``T0`` covers :func:`allowance_envelope` on ``n`` log-spaced points from 1e-3 rad/s
+    to Nyquist (verified).
+
+    Returns
+    -------
+    dict
+        An uncertainty.json-like entry (``numerator``, ``denominator``, ``domain`` "continuous",
+        ``kind`` "multiplicative") with ``check``: the grid, the fit's RMS log error, the lift applied
+        and the smallest ratio ``|W_a| / envelope`` on the grid (>= 1).
+    """
+    from .dk import fit_dscale
+
+    w = np.logspace(-3, np.log10(np.pi / T0) - 1e-6, n)
+    target = allowance_envelope(w, T0, design)
+    # the bilinear transform maps the unit circle's w to (2/T0) tan(w T0 / 2): fit there
+    nu = (2 / T0) * np.tan(w * T0 / 2)
+    fit = fit_dscale(nu, target, order=design.order, lowest=1e-2)
+    num, den = fit.tf()
+    numd, dend = _bilinear_tf(num, den, T0)
+    z = np.exp(1j * w * T0)
+    mag = np.abs(np.polyval(numd, z) / np.polyval(dend, z))
+    lift = float(np.max(target / mag))
+    num = np.asarray(num, float) * lift
+    ratio = float(np.min(mag * lift / target))
+    if not ratio >= 1 - 1e-9:  # pragma: no cover - the lift makes it so
+        raise ArithmeticError(f"the actuator weight does not cover the allowance (ratio {ratio:.6g})")
+    return {"numerator": num.tolist(), "denominator": np.asarray(den, float).tolist(), "domain": "continuous",
+            "kind": "multiplicative",
+            "check": {"grid_rad_s": [float(w[0]), float(w[-1]), n], "rms_log_error": fit.rms_log_error,
+                      "lift": lift, "min_ratio": ratio,
+                      "rule": "|W_a(e^{jwT0})| >= max_{w' <= w} |(1 + r) e^{-j w' d T0} - 1| on the grid"}}
 
 
 @dataclass(frozen=True)
@@ -208,7 +319,8 @@ def _assemble(name, systems, channels, w_perf, z_perf, measurements, control_nam
                    how)
 
 
-def forward_problem(models, weights, *, levels, u_limit, bandwidth, rule: PerformanceRule, sigma_factor):
+def forward_problem(models, weights, *, levels, u_limit, bandwidth, rule: PerformanceRule, sigma_factor,
+                    actuator: dict | None = None):
     """The forward-backward channel's generalised plant (module docstring).
 
     Parameters
@@ -225,6 +337,8 @@ def forward_problem(models, weights, *, levels, u_limit, bandwidth, rule: Perfor
         Target wheel-angle bandwidth ``w_b``, rad/s.
     rule : PerformanceRule
     sigma_factor : float
+    actuator : dict, optional
+        The actuator channel's weight (:func:`actuator_weight`); None: no actuator channel.
 
     Returns
     -------
@@ -242,28 +356,37 @@ def forward_problem(models, weights, *, levels, u_limit, bandwidth, rule: Perfor
     n_thd = float(np.sqrt(models["motor"].noise_variance))
     n_th = T0 * n_thd
     num, den = tracking_weight(bandwidth, rule)
+    u_in = "u" if actuator is None else "u_act"
     systems = [
-        control.ss(t.A, t.B, t.C, 0.0, T0, inputs=["u"], outputs=["phi0"], name="tilt"),
-        control.ss(*realize_process(models["motor"]), T0, inputs=["u"], outputs=["thd0"], name="motor"),
+        control.ss(t.A, t.B, t.C, 0.0, T0, inputs=[u_in], outputs=["phi0"], name="tilt"),
+        control.ss(*realize_process(models["motor"]), T0, inputs=[u_in], outputs=["thd0"], name="motor"),
         control.ss([[1.0]], [[T0]], [[1.0]], 0.0, T0, inputs=["theta_dot"], outputs=["theta"], name="angle"),
         uncertainty_weight_ss(W["tilt"], T0, "W_tilt", "phi0", "z_tilt"),
         uncertainty_weight_ss(W["motor"], T0, "W_motor", "thd0", "z_motor"),
         _ss_tf(num, den, T0, "W_e", "e", "z_e"),
         control.summing_junction(["phi0", "w_tilt"], "phi_dot", dt=T0, name="tilt_out"),
         control.summing_junction(["thd0", "w_motor"], "theta_dot", dt=T0, name="motor_out"),
-        control.summing_junction(["r", "-theta"], "e", dt=T0, name="error"),
+        control.summing_junction(["r", "-y_theta" if rule.tracking == "measured" else "-theta"], "e", dt=T0,
+                                 name="error"),
         _static(np.hstack((np.eye(4), np.diag([0.0, n_th, n_thd, n_phid]))),
                 ["r", "theta", "theta_dot", "phi_dot", "n_r", "n_theta", "n_theta_dot", "n_phi_dot"],
                 [f"y_{m}" for m in FORWARD_MEASUREMENTS], "sensors", T0),
         _static(np.diag([1 / u_limit, 1 / phid_max]), ["u", "phi_dot"], ["z_u", "z_phi_dot"], "effort", T0),
     ]
-    how = {"tracking": {"signal": "theta", "bandwidth_rad_s": bandwidth, "numerator": num, "denominator": den,
-                        "rule": "W_e(s) = (s/M_s + w_b)/(s + eps w_b)"},
+    channels = ("tilt", "motor")
+    if actuator is not None:
+        systems += [uncertainty_weight_ss(actuator, T0, "W_actuator", "u", "z_actuator"),
+                    control.summing_junction(["u", "w_actuator"], "u_act", dt=T0, name="actuator")]
+        channels += ("actuator",)
+    how = {"tracking": {"signal": f"theta ({rule.tracking})", "bandwidth_rad_s": bandwidth, "numerator": num,
+                        "denominator": den, "rule": "z_e = W_e (r - theta), W_e(s) = (s/M_s + w_b)/(s + eps w_b)"},
            "effort": {"u_max": u_limit, "rule": "z_u = u / u_limit"},
            "tilt_rate": {"phi_dot_max": phid_max, "rule": f"z = phi_dot / ({sigma_factor:g} sigma_phi_dot)"},
            "noise": {"theta": n_th, "theta_dot": n_thd, "phi_dot": n_phid,
                      "rule": "innovation std of the tilt and motor models; theta: T0 x the motor's"}}
-    return _assemble("forward", systems, ("tilt", "motor"), ("r", "n_theta", "n_theta_dot", "n_phi_dot"),
+    if actuator is not None:
+        how["actuator"] = {k: actuator[k] for k in ("numerator", "denominator", "check") if k in actuator}
+    return _assemble("forward", systems, channels, ("r", "n_theta", "n_theta_dot", "n_phi_dot"),
                      ("z_e", "z_u", "z_phi_dot"), FORWARD_MEASUREMENTS, "u", T0, how)
 
 
@@ -321,15 +444,16 @@ def yaw_problem(models, weights, *, u_limit, bandwidth, rule: PerformanceRule):
         control.summing_junction(["m2_0", "w_theta2_u2", "n_theta2_dot"], "theta2_dot", dt=T0, name="wheel2"),
         odo.copy(name="odometry"),
         _ss_tf(num, den, T0, "W_e", "e", "z_e"),
-        control.summing_junction(["r", "-psi_odo"], "e", dt=T0, name="error"),
+        control.summing_junction(["r", "-y_psi_odo" if rule.tracking == "measured" else "-psi_odo"], "e", dt=T0,
+                                 name="error"),
         _static([[1.0, 0.0, 0.0], [0.0, 1.0, n_psi]], ["r", "psi_odo", "v3"], [f"y_{m}" for m in YAW_MEASUREMENTS],
                 "sensors", T0),
         _static([[1 / u_limit]], ["u_t"], ["z_u"], "effort", T0),
     ]
     # the wheel-rate noise inputs v1, v2 scaled to the models' innovation std
     systems.append(_static(np.diag([n1, n2]), ["v1", "v2"], ["n_theta1_dot", "n_theta2_dot"], "noise", T0))
-    how = {"tracking": {"signal": "psi_odo", "bandwidth_rad_s": bandwidth, "numerator": num, "denominator": den,
-                        "rule": "W_e(s) = (s/M_s + w_b)/(s + eps w_b)"},
+    how = {"tracking": {"signal": f"psi_odo ({rule.tracking})", "bandwidth_rad_s": bandwidth, "numerator": num,
+                        "denominator": den, "rule": "z_e = W_e (r - psi_odo), W_e(s) = (s/M_s + w_b)/(s + eps w_b)"},
            "effort": {"u_max": u_limit, "rule": "z_u = u_t / u_limit"},
            "noise": {"theta1_dot": n1, "theta2_dot": n2, "psi_odo": n_psi,
                      "rule": "innovation std of the yaw motor models; psi_odo: T0 x the yaw-rate model's gains "
