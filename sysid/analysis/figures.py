@@ -36,10 +36,10 @@ def _subplots(*args, **kwargs):
 
 
 def _finish(fig, axes):
-    from ..report.figures import fixed_margins
+    from ..report.figures import fixed_margins, grid
 
     for ax in axes:
-        ax.grid(True, which="both", lw=0.3)
+        grid(ax, lw=0.3)
         ax.legend(fontsize=7, loc="best")
     return fixed_margins(fig, gap=0.6)
 

@@ -808,10 +808,10 @@ def plot_response(*responses, title: str = "", axes=None):
     ax_u.set_ylabel("u1, u2 [duty]")
     ax_phi.set_ylabel("phi_dot [rad/s]")
     ax_phi.set_xlabel("time [s]")
-    from ..report.figures import fixed_margins
+    from ..report.figures import fixed_margins, grid
 
     for ax in axes:
-        ax.grid(True, lw=0.3)
+        grid(ax, lw=0.3)
         ax.legend(fontsize=7, loc="upper right")  # "best" searched every one of 4 x 5000 points
     import textwrap
 

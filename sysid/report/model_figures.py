@@ -34,6 +34,7 @@ from ..models.polynomial import PolynomialModel
 from ..models.process import first_order_zoh
 from ..uncertainty import sampled_responses, weight_grid
 from ..validate import resid
+from .figures import grid
 
 __all__ = ["model_figures", "figure_stem", "model_figure_names", "FIGURE_KINDS"]
 
@@ -88,7 +89,7 @@ def _figure(nrows, *, height, top_lines=1, xlabels=1, sharex=False):
 def _finish(fig, axes):
     """Grids, and each axis's legend in the right margin beside it."""
     for ax in axes:
-        ax.grid(True, which="both", lw=0.3)
+        grid(ax, lw=0.3)
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     return fig
 
