@@ -169,11 +169,35 @@ def _no_interrupt():
         raise KeyboardInterrupt
 
 
+_RENDERING = threading.Lock()  # figure_png's rc_context is matplotlib's global state
+
+
 def figure_png(fig, *, dpi=110) -> bytes:
     """A matplotlib figure as PNG bytes (the figure is closed: pyplot forgets it).  A top-level
-    function of the figure alone, so that a process map can render figures in workers."""
+    function of the figure alone, so that a process map can render figures in workers.
+
+    What ``fig.savefig(buf, format="png", dpi=dpi)`` draws, faster:
+
+    - text without FreeType hinting (``text.hinting: no_hinting`` while it draws): the glyphs
+      are as readable at this resolution, and hinting them was a fifth of the cost of a text;
+    - PNG encoding at zlib level 3 (matplotlib's is 6: half the time again, the file ~3 % larger)
+      of the RGB pixels when every one is opaque (the figures' backgrounds are): 7 % smaller
+      than matplotlib's RGBA.
+    """
+    import matplotlib as mpl
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image
+
+    fig.set_dpi(dpi)  # the figure is closed below: no need to restore it
+    canvas = FigureCanvasAgg(fig)  # its own Agg canvas (a figure made without pyplot has none)
+    with _RENDERING, mpl.rc_context({"text.hinting": "no_hinting"}):
+        canvas.draw()
+    rgba = np.asarray(canvas.buffer_rgba())
+    image = Image.fromarray(rgba)
+    if rgba[..., 3].min() == 255:
+        image = image.convert("RGB")
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    image.save(buf, format="png", compress_level=3, dpi=(dpi, dpi))
     _close(fig)
     return buf.getvalue()
 
