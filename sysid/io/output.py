@@ -180,9 +180,9 @@ def figure_png(fig, *, dpi=110) -> bytes:
 
     - text without FreeType hinting (``text.hinting: no_hinting`` while it draws): the glyphs
       are as readable at this resolution, and hinting them was a fifth of the cost of a text;
-    - PNG encoding at zlib level 3 (matplotlib's is 6: half the time again, the file ~3 % larger)
-      of the RGB pixels when every one is opaque (the figures' backgrounds are): 7 % smaller
-      than matplotlib's RGBA.
+    - PNG encoding at zlib level 3 (matplotlib's is 6: a quarter less time, ~3 % larger) of the
+      RGB pixels when every one is opaque (the figures' backgrounds are): 7 % smaller than the
+      RGBA matplotlib writes.
     """
     import matplotlib as mpl
     from matplotlib.backends.backend_agg import FigureCanvasAgg
