@@ -23,6 +23,7 @@ its result is reached (as the serial map raises it), also for exception types th
 from __future__ import annotations
 
 import builtins
+import collections
 import contextlib
 import importlib
 import os
@@ -184,8 +185,7 @@ class ProcessMap:
         return self._submitted(fn, items)
 
     def _submitted(self, fn, items):
-        futures = [self._executor.submit(_guarded, fn, item) for item in items]
-        return self._results(fn, items, futures)
+        return _Shared(self._executor, self.jobs - 1, fn, items).results()
 
     def _while_starting(self, fn, items):
         """While no worker is ready (the first seconds: their imports) the items are run here, one
@@ -196,21 +196,6 @@ class ProcessMap:
                 yield from self._submitted(fn, items[k:])
                 return
             yield _unwrap(_guarded(fn, item))
-
-    @staticmethod
-    def _results(fn, items, futures):
-        here = {}  # index -> outcome of the items run in this process
-        last = len(futures) - 1  # above it, every item is running, done or run here
-        try:
-            for k, f in enumerate(futures):
-                while k not in here and not f.done() and last >= k:
-                    if futures[last].cancel():  # no worker has started it: run it here
-                        here[last] = _guarded(fn, items[last])
-                    last -= 1
-                yield _unwrap(here.pop(k) if k in here else f.result())
-        finally:  # consumed, abandoned or interrupted: what has not started is not run
-            for f in futures:
-                f.cancel()
 
     def close(self, *, terminate=False):
         """End the workers: after their current tasks, or at once with ``terminate`` (also when a
@@ -228,6 +213,69 @@ class ProcessMap:
 
     def __exit__(self, exc_type, exc, tb):
         self.close(terminate=exc_type is not None)  # an error or Ctrl-C: running tasks are not waited for
+
+
+class _Shared:
+    """One map's items shared between the workers and this process: each worker is handed the
+    first item not yet taken, one at a time (the next when its last one is done, from the
+    executor's thread), and this process, while it waits for the next result in order, takes
+    the last one (as ``make -j``).  Only as many items as workers are ever queued: an item in
+    the executor's queue can no longer be taken back, so a long one queued behind another would
+    wait for it while this process could have run it."""
+
+    def __init__(self, executor, workers, fn, items):
+        self._executor, self._fn, self._items = executor, fn, items
+        self._pending = collections.deque(range(len(items)))  # not taken by anyone yet
+        self._futures = {}
+        self._lock = threading.Lock()
+        self._closed = False
+        for _ in range(workers):
+            self._feed()
+
+    def _feed(self, _done=None):
+        with self._lock:
+            if self._closed or not self._pending:
+                return
+            k = self._pending.popleft()
+            try:
+                f = self._executor.submit(_guarded, self._fn, self._items[k])
+            except RuntimeError:  # the executor is shutting down (an error or Ctrl-C elsewhere)
+                self._pending.appendleft(k)
+                return
+            self._futures[k] = f
+        f.add_done_callback(self._feed)  # (at once, in this thread, if it is already done)
+
+    def _take(self, k):
+        """What this process does while item ``k`` is not done: run ``k`` itself when no worker
+        has it, else the last item nobody has; returns (index, outcome) or None to wait."""
+        with self._lock:
+            if k in self._futures:
+                if not self._pending:
+                    return None
+                j = self._pending.pop()
+            else:  # k is the first pending item
+                j = self._pending.popleft()
+        return j, _guarded(self._fn, self._items[j])
+
+    def results(self):
+        here = {}  # index -> outcome of the items run in this process
+        try:
+            for k in range(len(self._items)):
+                while k not in here:
+                    f = self._futures.get(k)
+                    if f is not None and f.done():
+                        break
+                    taken = self._take(k)
+                    if taken is None:
+                        break  # k is a worker's and nothing is left to take: wait for it
+                    here[taken[0]] = taken[1]
+                yield _unwrap(here.pop(k) if k in here else self._futures[k].result())
+        finally:  # consumed, abandoned or interrupted: what has not started is not run
+            with self._lock:
+                self._closed = True
+                futures = list(self._futures.values())
+            for f in futures:
+                f.cancel()
 
 
 AUTO_JOBS_MAX = 4
