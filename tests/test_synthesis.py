@@ -104,20 +104,42 @@ def test_optimal_gamma_agrees_with_hinfsyn(case):
 
 def test_dk_iterations_mu_peaks_recomputed(case):
     """Against mu_upper recomputed here on a grid offset from the D-K grid: each reported peak is the
-    controller's (within 3 %), the kept iteration has the lowest, and no iteration up to it raised the
-    peak beyond 1 %."""
+    controller's (within 3 %); every accepted iteration lowered the peak by more than the tolerance (so
+    the kept last one has the lowest, and mu improves on the hinf design); every D step tried is
+    reported, the accepted ones exactly once; and each accepted D fit's scaled peak of the previous
+    controller is at least that controller's mu (no scaling does better than the pointwise optimum)."""
     for part in _parts(case.mu):
         dk, prob = part.dk, part.problem
         w = np.logspace(-3, np.log10(0.97 * np.pi / prob.T0), 97)
-        peaks = []
         for it in dk.iterations:
             rp, _, _ = closed_loop_mu(prob, it.hinf.system, w)
-            peaks.append(rp.max())
             assert rp.max() == pytest.approx(it.mu_peak, rel=0.03)
-        assert dk.best == int(np.argmin(dk.peaks))
-        kept = peaks[:dk.best + 1]
-        assert all(b <= a * 1.01 for a, b in zip(kept, kept[1:])), peaks
+        assert dk.best == len(dk.iterations) - 1 == int(np.argmin(dk.peaks))
+        assert all(b < a * (1 - 0.01) for a, b in zip(dk.peaks, dk.peaks[1:])), dk.peaks
         assert part.full is dk.controller
+        assert [a["iteration"] for a in dk.attempts if a["accepted"]] == list(range(1, len(dk.iterations)))
+        for prev, it in zip(dk.iterations, dk.iterations[1:]):
+            assert it.scaled_peak >= prev.mu_peak * (1 - 1e-6)
+    assert len(case.mu.forward.dk.iterations) >= 2  # the forward D-K improves on its hinf step
+
+
+def test_min_norm_dscales_minimise_the_scaled_peak(case):
+    """Against the log-magnitude fit it starts from and the pointwise optimum: the min-norm D fit's scaled
+    peak of the hinf controller's loop is no higher than the log fit's and no lower than mu_upper's."""
+    from sysid.synthesis.dk import closed_loop_response, refine_dscales, scaled_norm, warped
+
+    prob = case.mu.forward.problem
+    K = case.mu.forward.dk.iterations[0].hinf.system
+    w = np.logspace(-3, np.log10(0.98 * np.pi / prob.T0), 60)
+    nu = warped(w, prob.T0)
+    M = closed_loop_response(prob, K, w)
+    rp, d, _ = closed_loop_mu(prob, K, w)
+    start = tuple(fit_dscale(nu, d[:, j], order=2, lowest=10 * nu[0]) for j in range(d.shape[1]))
+    fits = refine_dscales(M, nu, start, lowest=10 * nu[0], highest=nu[-1] / 2)
+    assert np.all([np.all(f.zeros > 0) and np.all(f.poles > 0) for f in fits])
+    peak = scaled_norm(M, nu, fits).max()
+    assert peak <= scaled_norm(M, nu, start).max() * (1 + 1e-12)
+    assert peak >= rp.max() * (1 - 1e-6)
 
 
 def test_dscale_fit_is_stable_minimum_phase_and_fits():
@@ -209,10 +231,12 @@ def test_anti_windup_law(case):
 
 def test_mu_on_the_twin_linearised_and_nonlinear(case):
     """Against the twin: the linearised robot closed by the mu controller is stable; on the nonlinear
-    robot a 0.5 rad wheel-angle step is tracked without static error (2 mrad), |u| <= 50, upright."""
+    robot a 0.5 rad wheel-angle step is tracked without static error (2 mrad after 24 s: measured, the
+    NXTway's design overshoots by 1 % and creeps back with a slow mode, 5 mrad off after 11 s),
+    |u| <= 50, upright."""
     s = case.mu
     assert s.close_on(planar_measurement_model(case.robot)).stable
-    T0, n = s.T0, 2400
+    T0, n = s.T0, 5000
     ref = np.zeros((n, 2))
     ref[200:, 0] = 0.5
     out = simulate_twin(s.controller(), case.robot, ref, T0=T0)
@@ -221,12 +245,9 @@ def test_mu_on_the_twin_linearised_and_nonlinear(case):
     assert np.max(np.abs(np.concatenate((out["u1"], out["u2"])))) <= 50.0
 
 
-@pytest.mark.xfail(strict=True, reason="measured: with the default (identified weights only) the synthesised "
-                   "controllers hold 4 of 40 copies at +-40 % with one or two samples of extra actuation delay, the "
-                   "derived cascade 22-26; with delay_allowance=2, gain_allowance=0.4 they hold 6-9 (see the "
-                   "README's comparison)")
 def test_mu_holds_more_of_the_physical_family_than_the_cascade(case):
-    """Against the derived cascade on the same 40 copies at +-40 % (family_robustness, seed 0)."""
+    """Against the derived cascade on the same 40 copies at +-40 % with one or two samples of extra delay
+    (family_robustness, seed 0); the default design allowance (2 samples, +-40 %) is what makes it so."""
     fam = {k: family_robustness(v, case.robot, spreads=(0.4,), copies=40).result(0.4).fraction_stable
            for k, v in (("cascade", case.cascade), ("mu", case.mu))}
     assert fam["mu"] > fam["cascade"], fam
@@ -286,16 +307,17 @@ def test_actuator_weight_covers_gain_and_delay_error():
 def test_design_uncertainty_is_checked(case):
     """Against the documented ranges (InputError, a ValueError)."""
     for kw in ({"delay_allowance": -1.0}, {"gain_allowance": 1.0}, {"gain_allowance": float("nan")},
-               {"allowance_order": 0}, {"allowance_order": 2.5}, {"delay_allowance": True}):
-        with pytest.raises(InputError, match="DesignUncertainty"):
+               {"allowance_order": 0}, {"allowance_order": 2.5}, {"delay_allowance": True},
+               {"allowance_form": "both"}):
+        with pytest.raises(InputError, match="DesignUncertainty|allowance_form"):
             synthesize(case.models, case.weights, method="hinf", levels=case.levels, **kw)
     with pytest.raises(InputError, match="tracking"):
         PerformanceRule(tracking="estimated")
     assert issubclass(InputError, ValueError)
 
 
-def test_allowance_adds_the_actuator_channel(case):
-    """With an allowance the forward plant carries the actuator channel (the weight in controller.json),
+def test_allowance_channel_form_adds_the_actuator_channel(case):
+    """With allowance_form="channel" the forward plant carries the actuator channel (the weight in controller.json),
     the design stabilises the nominal models and the twin's linearisation, and the achieved gamma holds
     on a finer grid than the synthesis' check."""
     if case.robot != "nxtway_gs":
@@ -303,12 +325,66 @@ def test_allowance_adds_the_actuator_channel(case):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         s = synthesize(case.models, case.weights, method="hinf", levels=case.levels, delay_allowance=2.0,
-                       gain_allowance=0.4)
+                       gain_allowance=0.4, allowance_order=2, allowance_form="channel")
     assert s.forward.problem.channels == ("tilt", "motor", "actuator")
     du = json.loads(json.dumps(s.to_dict()))["synthesis"]["derivation"]["design_uncertainty"]
-    assert du["asked"] == {"delay_samples": 2.0, "gain_spread": 0.4, "order": 2}
+    assert du["asked"] == {"delay_samples": 2.0, "gain_spread": 0.4, "order": 2} and du["form"] == "channel"
     assert du["weight"]["check"]["min_ratio"] >= 1 - 1e-9 and du["robust_stability_mu"] > 0
     assert analysis_loop(s).stable and s.close_on(planar_measurement_model(case.robot)).stable
     P, K = s.forward.problem.P, s.forward.full
     cl = lft((P.A, P.B, P.C, P.D), K.system, ncon=1, nmeas=s.forward.problem.nmeas)
     assert hinf_norm(*cl, P.dt, norm_grid(P.dt, n=6000, w_min=1e-5))[0] <= K.gamma * (1 + 1e-6)
+
+
+def test_design_weights_cover_the_identified_weights_and_the_allowance(case):
+    """Against both targets on a grid 5x finer than the cover's and offset from it, over the band covered
+    (1e-3 rad/s to Nyquist; the tilt weight grows without bound below it): the default design's
+    tilt and motor weights (discretised, as the synthesis uses them) are at least the identified weight
+    and the gain-and-delay error |(1 +- r) e^{-j w d T0} - 1| at every frequency up to Nyquist; the
+    design's document says so; the analysis' mu uses the identified weights (robust_stability of the
+    design with case.weights is what test_mu_design_has_a_lower_mu_than_the_cascade compares)."""
+    from sysid.analysis.robust import _weights, weight_response
+
+    doc = json.loads(json.dumps(case.mu.to_dict()))["synthesis"]["derivation"]["design_uncertainty"]
+    assert doc["form"] == "max" and doc["scale"] == 1.0
+    assert doc["achieved"] == {"delay_samples": 2.0, "gain_spread": 0.4, "order": 3}
+    T0 = case.mu.T0
+    w = np.logspace(-3, np.log10(np.pi / T0) - 1e-4, 2003)[1:]  # the covered band (from 1e-3 rad/s), offset
+    z = np.exp(1j * w * T0)
+    ident = _weights(case.weights)
+    for c in ("tilt", "motor"):
+        W = doc["design_weights"][c]
+        assert np.all(np.roots(W["denominator"]).real < 0) and np.all(np.roots(W["numerator"]).real < 0)
+        numd, dend = _bilinear_tf(W["numerator"], W["denominator"], T0)
+        mag = np.abs(np.polyval(numd, z) / np.polyval(dend, z))
+        assert np.all(mag >= np.abs(weight_response(ident[c], w)) * (1 - 2e-3))
+        for k in (0.6, 1.4):
+            assert np.all(mag >= np.abs(k * np.exp(-2j * w * T0) - 1) * (1 - 2e-3))
+    assert case.mu.forward.problem.channels == ("tilt", "motor")
+    assert case.mu.rule.tracking == "measured"
+
+
+def test_anti_windup_under_saturation(case):
+    """Against the same steps with the linear controller (anti-windup off) on the same clipped identified
+    plant (windup_demonstration): every step saturates (peak |u| at the limit); measured here: on the hinf
+    design a step 2 % beyond the largest unsaturated one settles with anti-windup and diverges without;
+    on the mu design the same law does not help (it diverges where the linear controller recovers, see
+    the README); beyond 5 % both fall."""
+    from sysid.synthesis.windup import plot_windup, windup_demonstration
+
+    lim = case.hinf.options.u_limit
+    for design, helps in ((case.hinf, True), (case.mu, False)):
+        demo = windup_demonstration(design, overdrive=(1.02, 1.1))
+        assert all(r.peak_u == pytest.approx(lim) and r.time_saturated > 0 for s in demo.scenarios
+                   for r in (s.on, s.off))
+        first = demo.scenarios[0]
+        assert first.helps is helps
+        if helps:
+            assert first.on.bounded and first.on.settling_time < 6 and abs(first.on.final_error) < 0.02
+            assert not first.off.bounded
+        assert not demo.scenarios[1].on.bounded and not demo.scenarios[1].off.bounded
+        assert json.loads(json.dumps(demo.to_dict()))["scenarios"][0]["anti_windup_helps"] is helps
+    fig = plot_windup(demo)
+    assert len(fig.axes) == 2 and len(fig.axes[0].lines) >= 3
+    with pytest.raises(InputError, match="overdrive"):
+        windup_demonstration(case.hinf, overdrive=(0.9,))

@@ -177,7 +177,10 @@ def test_every_step_agrees_with_the_python_runtime(synth, compiled, name, precis
     s, doc, (IN, X, _) = synth[name]
     r = per_step(compiled(name, precision), s, doc, IN, X)
     sat = r["saturated"]
-    assert sat.sum() >= 10 and len(episodes(sat)) >= 3 and (~sat).sum() > 500, (sat.sum(), len(IN))
+    # forward only: the default design (with its actuation allowance) saturates in two episodes at 25 duty
+    # (51 steps, measured) and falls at 22, so two episodes are asked of it
+    assert sat.sum() >= 10 and len(episodes(sat)) >= (2 if name == "forward_only" else 3) and (~sat).sum() > 500, \
+        (sat.sum(), len(IN))
     assert r["certain"], "a duty within its bound of the limit: the comparison would not be defined"
     assert worst(r["out_err"], r["out_tol"]) <= 1, worst(r["out_err"], r["out_tol"])
     assert worst(r["state_err"], r["state_tol"]) <= 1, worst(r["state_err"], r["state_tol"])

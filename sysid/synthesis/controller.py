@@ -43,10 +43,11 @@ from .hinf import HinfResult, hinf_norm, lft
 from .plant import (FORWARD_MEASUREMENTS, DesignUncertainty, PerformanceRule, Problem, actuator_weight,
                     forward_problem, yaw_odometry, yaw_problem)
 
-__all__ = ["METHODS", "ANTI_WINDUP", "SynthesisPart", "YawPart", "SynthesizedController", "SynthesizedRuntime",
+__all__ = ["METHODS", "ALLOWANCE_FORMS", "ANTI_WINDUP", "SynthesisPart", "YawPart", "SynthesizedController", "SynthesizedRuntime",
            "synthesize"]
 
 METHODS = ("hinf", "mu")
+ALLOWANCE_FORMS = ("max", "channel")
 ANTI_WINDUP = ("observer-based (Astrom-Rundqwist): x+ = A x + B y + L (v_applied - v) for each part, v = u or "
                "u_t, v_applied from the clipped duties; A - L C stable (dual LQR, Q = I, R = 1e-4 C C')")
 _YAW_MODELS = ("theta1_u1", "theta2_u2", "psi")
@@ -397,8 +398,8 @@ class SynthesizedRuntime:
 def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: float | None = None,
                rule: PerformanceRule | None = None, reduce: bool = True, reduction_tolerance: float = 0.05,
                min_order: int = 1, dscale_order: int = 2, max_iter: int = 6,
-               gamma_factor: float = 1.1, delay_allowance: float = 0.0, gain_allowance: float = 0.0,
-               allowance_order: int = 2) -> SynthesizedController:
+               gamma_factor: float = 1.1, delay_allowance: float = 2.0, gain_allowance: float = 0.4,
+               allowance_order: int = 3, allowance_form: str = "max") -> SynthesizedController:
     """Synthesise an H-infinity or mu controller from the identified models and their uncertainty weights.
 
     Parameters
@@ -430,16 +431,20 @@ def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: flo
         Sub-optimality of each H-infinity step (> 1).
     delay_allowance : float
         Unmodelled actuation delay the forward part is designed robust to, periods of ``T0`` (>= 0;
-        :class:`~sysid.synthesis.plant.DesignUncertainty`; the physical family's copies have one or
-        two samples more than the identified models).  Default 0: no actuator channel (with 2 and
-        ``gain_allowance`` 0.4 on the twin's logs the designs held 6-9 of the family's 40 copies
-        instead of 4 but did not track the twin's wheel-angle step within 12 s; see the README).
+        :class:`~sysid.synthesis.plant.DesignUncertainty`).  Default 2: the physical family's copies
+        have one or two samples more than the identified models.
     gain_allowance : float
-        Relative gain spread of the actuation allowed with it (0 <= r < 1; the family's +-40 %
-        parameter spread moves the models' low-frequency gain by 0.3 for the median copy and 0.6
-        for the 90th percentile).  Default 0.
+        Relative gain spread of the actuation allowed with it (0 <= r < 1).  Default 0.4: the
+        family's +-40 % parameter spread (it moves the models' gain by 0.3 for the median copy).
     allowance_order : int
-        Order of the allowance's rational overbound (1-4).
+        Order of the rational overbound of the design weights (1-4).
+    allowance_form : {"max", "channel"}
+        ``"max"`` (default): the allowance is max-ed into the identified tilt and motor weights
+        (:func:`~sysid.synthesis.plant.design_weights`: two output-form channels, each covering its
+        identified weight and the allowance).  ``"channel"``: a separate input-multiplicative actuator
+        channel at the duty beside the identified channels (:func:`~sysid.synthesis.plant.actuator_weight`;
+        SB10AD finds no controller for it with the tilt channel, SB10DD does, badly conditioned).
+        With both allowances 0 the identified weights alone are used.
 
     Returns
     -------
@@ -459,7 +464,10 @@ def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: flo
     from ..design.presets import DerivedRule
     from ..design.realize import cancel_common_factors
 
+    from .plant import design_weights
+
     check_choice("method", method, METHODS)
+    check_choice("allowance_form", allowance_form, ALLOWANCE_FORMS)
     design = DesignUncertainty(delay_allowance, gain_allowance, allowance_order)
     rule = rule or PerformanceRule()
     if not 0 <= reduction_tolerance < 1:
@@ -479,8 +487,12 @@ def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: flo
     forward, failures = None, []
     for scale in ((1.0, 0.5, 0.25, 0.0) if design.active else (0.0,)):
         du = design.scaled(scale)
-        act = actuator_weight(du, models["tilt"].Ts) if du.active else None
-        fp = forward_problem(models, weights, levels=derived.derivation["signal_levels"], u_limit=o.u_limit,
+        act, fw = None, weights
+        if du.active and allowance_form == "channel":
+            act = actuator_weight(du, models["tilt"].Ts)
+        elif du.active:
+            fw = design_weights(weights, du, models["tilt"].Ts)
+        fp = forward_problem(models, fw, levels=derived.derivation["signal_levels"], u_limit=o.u_limit,
                              bandwidth=w_theta, rule=rule, sigma_factor=sigma, actuator=act)
         try:
             forward = _part(fp, method, **opts)
@@ -501,10 +513,15 @@ def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: flo
            "signal_levels": derived.derivation["signal_levels"], "u_limit": o.u_limit,
            "design_uncertainty": {
                "asked": design.to_dict(), "achieved": du.to_dict(), "scale": scale, "backoff": failures,
+               "form": allowance_form,
                "weight": None if act is None else {k: act[k] for k in ("numerator", "denominator", "check")},
+               "design_weights": (None if fw is weights else
+                                  {c: {k: fw[c][k] for k in ("numerator", "denominator", "check")}
+                                   for c in ("tilt", "motor")}),
                "rule": ("the forward part is robust to the identified tilt and motor weights and, at the same "
                         "time, to an input-multiplicative perturbation of the duty covering a gain within "
-                        "1 +- gain_spread with up to delay_samples periods of extra delay; when no controller "
-                        "exists, the allowance is scaled by 1/2, 1/4, 0 in turn"),
+                        "1 +- gain_spread with up to delay_samples periods of extra delay ('max': max-ed into "
+                        "the tilt and motor channels' weights; 'channel': a separate channel at the duty); when "
+                        "no controller exists, the allowance is scaled by 1/2, 1/4, 0 in turn"),
                "robust_stability_mu": forward.reduction.get("rs_mu")}}
     return SynthesizedController(fp.T0, method, o, models, forward, yaw, rule, how)

@@ -27,15 +27,21 @@ alone) are reported.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import optimize
 
 from ..errors import InputError
-from .hinf import HinfResult, hinf_controller, lft
+from .hinf import HinfResult, hinf_controller, hinf_controllers, lft
 
-__all__ = ["DScale", "fit_dscale", "DKIteration", "DKResult", "dk_iteration", "closed_loop_mu", "dk_grid"]
+__all__ = ["DScale", "fit_dscale", "refine_dscales", "scaled_norm", "warped", "closed_loop_response", "DKIteration", "DKResult", "dk_iteration", "closed_loop_mu", "dk_grid"]
+
+
+K_STEP_FACTORS = (1.02, 1.1, 1.25, 1.5)
+"""The sub-optimality factors of a D step's K step: the controller of the scaled plant at each of them
+times its optimal gamma is made and the one with the lowest mu peak kept (SB10AD's controllers near
+the optimum of a scaled plant are poorly conditioned and the bound ``mu <= gamma`` leaves room)."""
 
 
 def dk_grid(T0, n=80):
@@ -133,6 +139,16 @@ def _pad(Mw, nzp, nwp):
     return Mw
 
 
+def closed_loop_response(problem, K, omega):
+    """``M(e^{j w T0})`` of ``F_l(P, K)`` with the performance block padded square, ``(len(omega), n, n)``."""
+    from ..analysis.loop import ss_response
+
+    P = problem.P
+    cl = lft((P.A, P.B, P.C, P.D), K, ncon=1, nmeas=problem.nmeas)
+    return _pad(ss_response(*cl, omega, problem.T0), len(problem.performance_outputs),
+                len(problem.performance_inputs))
+
+
 def closed_loop_mu(problem, K, omega):
     """Robust-performance mu (upper bound), its scalings and the robust-stability mu of ``F_l(P, K)``.
 
@@ -159,9 +175,72 @@ def closed_loop_mu(problem, K, omega):
     return np.asarray(rp.mu), d, np.asarray(rs.mu)
 
 
+def warped(omega, T0):
+    """The bilinear transform's w-plane frequency of ``omega``: ``(2/T0) tan(omega T0 / 2)``, rad/s (a
+    continuous ``d(s)`` discretised by the bilinear transform takes at ``e^{j omega T0}`` its value at
+    ``j warped(omega)``)."""
+    return (2.0 / T0) * np.tan(np.asarray(omega, float) * T0 / 2.0)
+
+
+def _scale_magnitudes(fits, nu):
+    return np.stack([np.abs(f(nu)) for f in fits], axis=1)
+
+
+def scaled_norm(M, nu, fits, *, n_unc=None):
+    """``sigma_max(D M D^-1)`` at each frequency, ``D = diag(|d_1|, ..., |d_n|, 1, ..., 1)`` from the fitted
+    scalings evaluated at the warped frequencies ``nu`` (the phases of ``d_k`` do not change it: a
+    diagonal unitary similarity)."""
+    n = len(fits) if n_unc is None else n_unc
+    d = np.ones((M.shape[0], M.shape[1]))
+    d[:, :n] = _scale_magnitudes(fits, nu)
+    S = M * d[:, :, None] / d[:, None, :]
+    return np.linalg.svd(S, compute_uv=False)[:, 0]
+
+
+def refine_dscales(M, nu, start, *, lowest, highest, sharpness: float = 200.0):
+    """The D-scalings of the order of ``start`` that minimise the peak over frequency of
+    :func:`scaled_norm` of the closed loop ``M`` (the scaled H-infinity norm the next K step meets),
+    started from ``start`` (the log-magnitude fits of the pointwise scalings).
+
+    The peak is smoothed as ``(1/b) ln sum exp(b ln sigma_max)`` (``b = sharpness``) and minimised by
+    L-BFGS-B in the fits' parameters (log gain, log zeros and poles held in ``[lowest, highest]``);
+    the result is kept only when its true peak on the grid is lower than the start's.
+
+    Returns
+    -------
+    tuple of DScale
+        One per channel; ``rms_log_error`` is the RMS of ``ln |d_fit| - ln |d_start|``.
+    """
+    order = len(start[0].zeros)
+    n = len(start)
+    x0 = np.concatenate([np.concatenate(([np.log(f.gain)], np.log(f.zeros), np.log(f.poles))) for f in start])
+    lo_b, hi_b = np.log(lowest), np.log(highest)
+    x0 = np.where(np.arange(x0.size) % (2 * order + 1) == 0, x0, np.clip(x0, lo_b, hi_b))
+    bounds = [(None, None) if i % (2 * order + 1) == 0 else (lo_b, hi_b) for i in range(x0.size)]
+
+    def unpack(x):
+        k = 2 * order + 1
+        return tuple(DScale(float(np.exp(x[j * k])), np.exp(x[j * k + 1:j * k + 1 + order]),
+                            np.exp(x[j * k + 1 + order:(j + 1) * k]), 0.0) for j in range(n))
+
+    def objective(x):
+        ls = np.log(scaled_norm(M, nu, unpack(x), n_unc=n))
+        top = ls.max()
+        return top + np.log(np.sum(np.exp(sharpness * (ls - top)))) / sharpness
+
+    r = optimize.minimize(objective, x0, method="L-BFGS-B", bounds=bounds, options={"maxiter": 300})
+    fits = unpack(r.x)
+    if scaled_norm(M, nu, fits, n_unc=n).max() >= scaled_norm(M, nu, start, n_unc=n).max():
+        return tuple(start)
+    ref = _scale_magnitudes(start, nu)
+    new = _scale_magnitudes(fits, nu)
+    return tuple(replace(f, rms_log_error=float(np.sqrt(np.mean(np.log(new[:, j] / ref[:, j]) ** 2))))
+                 for j, f in enumerate(fits))
+
+
 @dataclass(frozen=True)
 class DKIteration:
-    """One D-K iteration: its controller and mu peaks.
+    """One accepted D-K iteration: its controller and mu peaks.
 
     Attributes
     ----------
@@ -176,8 +255,12 @@ class DKIteration:
     rs_mu_peak : float
         Peak of the robust-stability mu (uncertainty channels alone).
     scalings : tuple of DScale
-        The D-scalings this iteration's K step used (empty for the first): the highest order up to
-        ``order`` whose scaled plant SB10AD could solve (module docstring).
+        The D-scalings this iteration's K step used (empty for the first).
+    fit : str
+        Which D fit it was (``"none"`` for the first, else ``"min-norm order q"`` or ``"log-fit order q"``).
+    scaled_peak : float or None
+        The previous controller's closed-loop peak scaled by these D's (the bound the K step starts
+        from: the new controller's gamma is at most ``gamma_factor`` times it).
     """
 
     index: int
@@ -186,29 +269,35 @@ class DKIteration:
     mu_peak_frequency: float
     rs_mu_peak: float
     scalings: tuple
+    fit: str = "none"
+    scaled_peak: float | None = None
 
     def to_dict(self):
         return {"iteration": self.index, "gamma": self.hinf.gamma, "gamma_optimal": self.hinf.gamma_optimal,
                 "achieved_norm": self.hinf.achieved, "order": self.hinf.order, "mu_peak": self.mu_peak,
-                "mu_peak_frequency": self.mu_peak_frequency, "rs_mu_peak": self.rs_mu_peak,
-                "scalings": [s.to_dict() for s in self.scalings]}
+                "mu_peak_frequency": self.mu_peak_frequency, "rs_mu_peak": self.rs_mu_peak, "fit": self.fit,
+                "scaled_peak": self.scaled_peak, "scalings": [s.to_dict() for s in self.scalings]}
 
 
 @dataclass(frozen=True)
 class DKResult:
-    """:func:`dk_iteration`'s result: every iteration and the best one.
+    """:func:`dk_iteration`'s result: every accepted iteration, every D step tried, and the best.
 
     Attributes
     ----------
     iterations : tuple of DKIteration
+        The accepted iterations (their mu peaks fall strictly, by more than ``tol`` each).
     best : int
-        Index of the iteration with the lowest mu peak (its controller is the design).
+        Index of the iteration with the lowest mu peak (the last accepted; its controller is the design).
     stop : str
         Why the iteration ended.
     order : int
         Order of the D-scaling fits.
     omega : ndarray
         The grid, rad/s.
+    attempts : tuple of dict
+        Every D step tried, in order: ``iteration`` (the one it would have been), ``fit``,
+        ``scaled_peak``, ``mu_peak`` (None when the K step failed), ``accepted`` and ``error``.
     """
 
     iterations: tuple
@@ -216,6 +305,7 @@ class DKResult:
     stop: str
     order: int
     omega: np.ndarray
+    attempts: tuple = ()
 
     @property
     def controller(self) -> HinfResult:
@@ -228,7 +318,12 @@ class DKResult:
     def to_dict(self):
         return {"iterations": [it.to_dict() for it in self.iterations], "best": self.best, "stop": self.stop,
                 "dscale_order": self.order, "grid_rad_s": [float(self.omega[0]), float(self.omega[-1]),
-                                                           int(self.omega.size)]}
+                                                           int(self.omega.size)],
+                "attempts": list(self.attempts),
+                "rule": "a D step is accepted only when the new controller's mu peak is below (1 - tol) times "
+                        "the current one; the D fits tried in turn: the one minimising the current "
+                        "controller's scaled closed-loop peak, then the log-magnitude fit of the pointwise "
+                        "scalings; the K step's gamma factor is the one of K_STEP_FACTORS with the lowest mu"}
 
 
 def _scaled_plant(problem, scalings):
@@ -250,6 +345,14 @@ def _scaled_plant(problem, scalings):
     return control.ss(Dout * P * Din)
 
 
+def _candidates(M, nu, d, rp, order, lowest, highest):
+    """The D fits to try from the current controller (module docstring), as ``(label, fits)``."""
+    weight = np.sqrt(rp / rp.max())
+    logfit = tuple(fit_dscale(nu, d[:, j], order=order, weight=weight, lowest=lowest) for j in range(d.shape[1]))
+    return [(f"min-norm order {order}", refine_dscales(M, nu, logfit, lowest=lowest, highest=highest)),
+            (f"log-fit order {order}", logfit)]
+
+
 def dk_iteration(problem, *, max_iter: int = 6, order: int = 2, tol: float = 0.01, gamma_factor: float = 1.1,
                  omega=None) -> DKResult:
     """mu synthesis by D-K iteration (module docstring).
@@ -258,11 +361,12 @@ def dk_iteration(problem, *, max_iter: int = 6, order: int = 2, tol: float = 0.0
     ----------
     problem : Problem
     max_iter : int
-        Most K steps (the first is the H-infinity design).
+        Most accepted K steps (the first is the H-infinity design).
     order : int
         Order of each channel's D-scaling fit (0-4).
     tol : float
-        Stop when an iteration lowers the mu peak by less than this fraction.
+        A D step is accepted when it lowers the mu peak by more than this fraction; the iteration
+        stops when no D fit does.
     gamma_factor : float
         Sub-optimality of every K step (:func:`~sysid.synthesis.hinf.hinf_controller`).
     omega : array_like, optional
@@ -277,35 +381,47 @@ def dk_iteration(problem, *, max_iter: int = 6, order: int = 2, tol: float = 0.0
     if not 0 <= tol < 1:
         raise InputError(f"tol must be in [0, 1), got {tol!r}")
     w = dk_grid(problem.T0) if omega is None else np.asarray(omega, float)
-    iterations, scalings, stop = [], None, f"max_iter = {max_iter} reached"
-    for k in range(max_iter):
-        h, used = None, None
-        for fits in ([None] if scalings is None else scalings):  # the fits of decreasing order (D step)
-            plant = problem.P if fits is None else _scaled_plant(problem, fits)
-            try:
-                h = hinf_controller(plant, ncon=1, nmeas=problem.nmeas, gamma_factor=gamma_factor,
-                                    start=iterations[-1].mu_peak if iterations else 1.0)
-            except ArithmeticError as exc:
-                failure = exc
-                continue
-            used = fits
-            break
-        if h is None:
-            if not iterations:
-                raise failure
-            stop = f"iteration {k}: the K step failed with every D fit order ({failure})"
-            break
+    nu = warped(w, problem.T0)
+    lowest, highest = 10 * nu[0], nu[-1] / 2
+
+    def evaluate(k, h, fits, label, scaled):
         # the scalings act on w_unc and z_unc only: K (y -> u) is the unscaled plant's controller too
+        M = closed_loop_response(problem, h.system, w)
         rp, d, rs = closed_loop_mu(problem, h.system, w)
         i = int(np.argmax(rp))
-        weight = np.sqrt(rp / rp.max())
-        scalings = [tuple(fit_dscale(w, d[:, j], order=q, weight=weight) for j in range(d.shape[1]))
-                    for q in range(order, -1, -1)]
-        iterations.append(DKIteration(k, h, float(rp[i]), float(w[i]), float(rs.max()),
-                                      () if used is None else used))
-        if k and iterations[-1].mu_peak > (1 - tol) * min(it.mu_peak for it in iterations[:-1]):
-            stop = f"the mu peak stopped falling at iteration {k} (relative decrease below {tol:g})"
-            break
-    best = int(np.argmin([it.mu_peak for it in iterations]))
-    return DKResult(tuple(iterations), best, stop, order, w)
+        return DKIteration(k, h, float(rp[i]), float(w[i]), float(rs.max()), () if fits is None else fits, label,
+                           scaled), (M, d, rp)
 
+    h = hinf_controller(problem.P, ncon=1, nmeas=problem.nmeas, gamma_factor=gamma_factor)
+    current, data = evaluate(0, h, None, "none", None)
+    iterations, attempts, stop = [current], [], f"max_iter = {max_iter} reached"
+    for k in range(1, max_iter):
+        M, d, rp = data
+        accepted = None
+        for label, fits in _candidates(M, nu, d, rp, order, lowest, highest):
+            scaled = float(scaled_norm(M, nu, fits).max())
+            row = {"iteration": k, "fit": label, "scaled_peak": scaled, "mu_peak": None, "accepted": False,
+                   "error": None}
+            attempts.append(row)
+            try:
+                hs = hinf_controllers(_scaled_plant(problem, fits), ncon=1, nmeas=problem.nmeas,
+                                      factors=K_STEP_FACTORS, start=scaled)
+            except ArithmeticError as exc:
+                hs, row["error"] = [], str(exc)
+            if not hs:
+                row["error"] = row["error"] or "no controller at any gamma factor tried"
+                continue
+            # the K step's gamma: the one of K_STEP_FACTORS whose controller has the lowest mu peak
+            it, it_data = min((evaluate(k, h, fits, label, scaled) for h in hs), key=lambda e: e[0].mu_peak)
+            row["mu_peak"], row["gamma_factor"] = it.mu_peak, it.hinf.gamma / it.hinf.gamma_optimal
+            if it.mu_peak < (1 - tol) * current.mu_peak:
+                row["accepted"] = True
+                accepted = (it, it_data)
+                break
+        if accepted is None:
+            stop = (f"iteration {k}: no D fit lowered the mu peak by more than {tol:g} (relative); the last "
+                    f"accepted iteration is kept")
+            break
+        current, data = accepted
+        iterations.append(current)
+    return DKResult(tuple(iterations), len(iterations) - 1, stop, order, w, tuple(attempts))

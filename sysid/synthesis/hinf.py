@@ -47,7 +47,7 @@ from ..errors import InputError
 # the stability of every loop is decided here on the discrete loop instead (_attempt)
 _ACTOL = 1e-6
 
-__all__ = ["d2w", "w2d", "lft", "hinf_norm", "HinfResult", "hinf_controller", "optimal_gamma", "norm_grid"]
+__all__ = ["d2w", "w2d", "lft", "hinf_norm", "HinfResult", "hinf_controller", "hinf_controllers", "optimal_gamma", "norm_grid"]
 
 
 def d2w(A, B, C, D, T0, *, balance=False):
@@ -227,6 +227,45 @@ def optimal_gamma(P, *, ncon: int, nmeas: int, gamma_tol: float = 1e-3, start: f
     return float(hi)
 
 
+def _check_slycot():
+    try:
+        import slycot  # noqa: F401
+    except ImportError as exc:  # pragma: no cover - the dependency is declared
+        raise ImportError("the H-infinity synthesis needs slycot: pip install slycot (or sysid[synthesis])") from exc
+
+
+def _controller_at(P, Pw, gamma, gamma_opt, ncon, nmeas, omega):
+    """The HinfResult at ``gamma``, or None when none is found or its norm on the grid exceeds gamma."""
+    found = _attempt(P, Pw, gamma, ncon, nmeas)
+    if found is None:
+        return None
+    K, cl = found
+    T0 = float(P.dt)
+    rho = float(np.abs(np.linalg.eigvals(cl[0])).max())
+    achieved, w_peak = hinf_norm(*cl, T0, omega)
+    if achieved > gamma * 1.001:
+        return None
+    return HinfResult(*K, T0, float(gamma_opt), float(gamma), achieved, w_peak, rho)
+
+
+def hinf_controllers(P, *, ncon: int, nmeas: int, factors, gamma_tol: float = 1e-3, start: float = 1.0,
+                     omega=None) -> list:
+    """The H-infinity controllers of ``P`` at each of ``factors`` times the optimal gamma where SB10AD (or
+    SB10DD) finds a stabilising one whose achieved norm on the grid is within its gamma (module
+    docstring); one optimal-gamma search for all.
+
+    Returns
+    -------
+    list of HinfResult
+        In the order of ``factors``; those where no controller was found are left out.
+    """
+    _check_slycot()
+    gamma_opt = optimal_gamma(P, ncon=ncon, nmeas=nmeas, gamma_tol=gamma_tol, start=start)
+    Pw = d2w(P.A, P.B, P.C, P.D, float(P.dt))
+    found = (_controller_at(P, Pw, f * gamma_opt, gamma_opt, ncon, nmeas, omega) for f in factors)
+    return [h for h in found if h is not None]
+
+
 def hinf_controller(P, *, ncon: int, nmeas: int, gamma_factor: float = 1.1, gamma_tol: float = 1e-3,
                     start: float = 1.0, omega=None) -> HinfResult:
     """H-infinity controller of the discrete generalised plant ``P`` (module docstring).
@@ -238,7 +277,10 @@ def hinf_controller(P, *, ncon: int, nmeas: int, gamma_factor: float = 1.1, gamm
     ncon, nmeas : int
         Number of controls (the last inputs) and measurements (the last outputs).
     gamma_factor : float
-        The controller is the sub-optimal one at this factor times the optimal gamma (> 1).
+        The controller is the sub-optimal one at this factor times the optimal gamma (> 1).  SB10AD's
+        existence tests are conditioned badly near the optimum of scaled plants (a gamma the
+        bisection accepted may be refused a little above it): when no controller is found there,
+        0.97, 0.95, 1.2 and 1.5 times it are tried in turn.
     gamma_tol : float
         Relative accuracy of the optimal gamma (:func:`optimal_gamma`).
     start : float
@@ -253,32 +295,16 @@ def hinf_controller(P, *, ncon: int, nmeas: int, gamma_factor: float = 1.1, gamm
     Raises
     ------
     ArithmeticError
-        No stabilising controller found, or the achieved norm on the grid exceeds gamma by more
-        than 0.1 %.
+        No stabilising controller found whose closed loop's norm on the grid is within its gamma.
     """
-    try:
-        import slycot  # noqa: F401
-    except ImportError as exc:  # pragma: no cover - the dependency is declared
-        raise ImportError("the H-infinity synthesis needs slycot: pip install slycot (or sysid[synthesis])") from exc
+    _check_slycot()
     if not gamma_factor > 1:
         raise InputError(f"gamma_factor must be above 1, got {gamma_factor!r}")
-    T0 = float(P.dt)
     gamma_opt = optimal_gamma(P, ncon=ncon, nmeas=nmeas, gamma_tol=gamma_tol, start=start)
-    gamma = gamma_factor * gamma_opt
-    Pw = d2w(P.A, P.B, P.C, P.D, T0)
-    # SB10AD's existence tests are conditioned badly near the optimum of scaled plants: a gamma the
-    # bisection accepted may be refused a little above it; then the next larger factor is tried
+    Pw = d2w(P.A, P.B, P.C, P.D, float(P.dt))
     for factor in (1.0, 0.97, 0.95, 1.2, 1.5):
-        found = _attempt(P, Pw, gamma * factor, ncon, nmeas)
-        if found is not None:
-            gamma *= factor
-            break
-    else:
-        raise ArithmeticError(f"H-infinity synthesis: no controller at gamma = {gamma:.6g} nor near it")
-    K, cl = found
-    rho = float(np.abs(np.linalg.eigvals(cl[0])).max())
-    achieved, w_peak = hinf_norm(*cl, T0, omega)
-    if achieved > gamma * 1.001:
-        raise ArithmeticError(f"H-infinity synthesis: the closed loop's norm on the grid {achieved:.6g} exceeds "
-                              f"gamma {gamma:.6g}")
-    return HinfResult(*K, T0, float(gamma_opt), gamma, achieved, w_peak, rho)
+        h = _controller_at(P, Pw, gamma_factor * factor * gamma_opt, gamma_opt, ncon, nmeas, omega)
+        if h is not None:
+            return h
+    raise ArithmeticError(f"H-infinity synthesis: no controller at gamma = {gamma_factor * gamma_opt:.6g} nor near "
+                          f"it")

@@ -73,7 +73,7 @@ from scipy import signal
 
 from ..errors import InputError, check_choice
 
-__all__ = ["PerformanceRule", "DesignUncertainty", "actuator_weight", "allowance_envelope", "Problem", "forward_problem", "yaw_problem", "FORWARD_MEASUREMENTS",
+__all__ = ["PerformanceRule", "DesignUncertainty", "actuator_weight", "covering_weight", "design_weights", "allowance_envelope", "Problem", "forward_problem", "yaw_problem", "FORWARD_MEASUREMENTS",
            "YAW_MEASUREMENTS"]
 
 TRACKING = ("true", "measured")
@@ -110,7 +110,7 @@ class PerformanceRule:
     theta_bandwidth: float | None = None
     psi_bandwidth: float | None = None
     sigma_factor: float | None = None
-    tracking: str = "true"
+    tracking: str = "measured"
 
     def __post_init__(self):
         check_choice("PerformanceRule.tracking", self.tracking, TRACKING)
@@ -144,7 +144,7 @@ class DesignUncertainty:
 
     delay_samples: float = 2.0
     gain_spread: float = 0.4
-    order: int = 2
+    order: int = 3
 
     def __post_init__(self):
         for name in ("delay_samples", "gain_spread"):
@@ -177,25 +177,40 @@ def allowance_envelope(omega, T0, design: DesignUncertainty):
     return np.maximum.accumulate(err)
 
 
-def actuator_weight(design: DesignUncertainty, T0: float, *, n: int = 400) -> dict:
-    """The actuator channel's weight: a stable minimum-phase continuous ``W_a(s)`` whose bilinear
-    discretisation at ``T0`` covers :func:`allowance_envelope` on ``n`` log-spaced points from 1e-3 rad/s
-    to Nyquist (verified).
+def covering_weight(target, T0: float, *, order: int, omega, lowest: float | None = None) -> dict:
+    """A stable minimum-phase continuous weight whose bilinear discretisation at ``T0`` is at least
+    ``target`` at every frequency of ``omega`` (verified).
+
+    The fit is least squares in log magnitude (:func:`~sysid.synthesis.dk.fit_dscale`) on the
+    bilinear transform's warped axis ``(2/T0) tan(w T0/2)``, then lifted by the largest ratio
+    ``target / |W(e^{j w T0})|`` on the grid.
+
+    Parameters
+    ----------
+    target : array_like
+        Magnitudes to cover (> 0) at ``omega``.
+    T0 : float
+        s.
+    order : int
+        Order of the weight (1-4).
+    omega : array_like
+        Increasing frequencies below Nyquist, rad/s.
+    lowest : float, optional
+        Lowest zero or pole of the fit, rad/s (default ``min(1e-2, 10 x the grid's first warped
+        frequency)``).
 
     Returns
     -------
     dict
         An uncertainty.json-like entry (``numerator``, ``denominator``, ``domain`` "continuous",
-        ``kind`` "multiplicative") with ``check``: the grid, the fit's RMS log error, the lift applied
-        and the smallest ratio ``|W_a| / envelope`` on the grid (>= 1).
+        ``kind`` "multiplicative") with ``check``: the grid, the fit's RMS log error, the lift and
+        the smallest ratio ``|W| / target`` on the grid (>= 1).
     """
     from .dk import fit_dscale
 
-    w = np.logspace(-3, np.log10(np.pi / T0) - 1e-6, n)
-    target = allowance_envelope(w, T0, design)
-    # the bilinear transform maps the unit circle's w to (2/T0) tan(w T0 / 2): fit there
+    w, target = np.asarray(omega, float), np.asarray(target, float)
     nu = (2 / T0) * np.tan(w * T0 / 2)
-    fit = fit_dscale(nu, target, order=design.order, lowest=1e-2)
+    fit = fit_dscale(nu, target, order=order, lowest=min(1e-2, nu[0] * 10) if lowest is None else lowest)
     num, den = fit.tf()
     numd, dend = _bilinear_tf(num, den, T0)
     z = np.exp(1j * w * T0)
@@ -204,12 +219,79 @@ def actuator_weight(design: DesignUncertainty, T0: float, *, n: int = 400) -> di
     num = np.asarray(num, float) * lift
     ratio = float(np.min(mag * lift / target))
     if not ratio >= 1 - 1e-9:  # pragma: no cover - the lift makes it so
-        raise ArithmeticError(f"the actuator weight does not cover the allowance (ratio {ratio:.6g})")
+        raise ArithmeticError(f"the weight does not cover its target (ratio {ratio:.6g})")
     return {"numerator": num.tolist(), "denominator": np.asarray(den, float).tolist(), "domain": "continuous",
             "kind": "multiplicative",
-            "check": {"grid_rad_s": [float(w[0]), float(w[-1]), n], "rms_log_error": fit.rms_log_error,
-                      "lift": lift, "min_ratio": ratio,
-                      "rule": "|W_a(e^{jwT0})| >= max_{w' <= w} |(1 + r) e^{-j w' d T0} - 1| on the grid"}}
+            "check": {"grid_rad_s": [float(w[0]), float(w[-1]), int(w.size)], "rms_log_error": fit.rms_log_error,
+                      "lift": lift, "min_ratio": ratio}}
+
+
+def _cover_grid(T0, n=400):
+    return np.logspace(-3, np.log10(np.pi / T0) - 1e-6, n)
+
+
+def actuator_weight(design: DesignUncertainty, T0: float, *, n: int = 400) -> dict:
+    """The actuator channel's weight: a stable minimum-phase continuous ``W_a(s)`` whose bilinear
+    discretisation at ``T0`` covers :func:`allowance_envelope` on ``n`` log-spaced points from 1e-3 rad/s
+    to Nyquist (verified, :func:`covering_weight`).
+
+    Returns
+    -------
+    dict
+        An uncertainty.json-like entry (``numerator``, ``denominator``, ``domain`` "continuous",
+        ``kind`` "multiplicative") with ``check``: the grid, the fit's RMS log error, the lift applied
+        and the smallest ratio ``|W_a| / envelope`` on the grid (>= 1).
+    """
+    w = _cover_grid(T0, n)
+    out = covering_weight(allowance_envelope(w, T0, design), T0, order=design.order, omega=w)
+    out["check"]["rule"] = "|W_a(e^{jwT0})| >= max_{w' <= w} |(1 + r) e^{-j w' d T0} - 1| on the grid"
+    return out
+
+
+def design_weights(weights, design: DesignUncertainty, T0: float, *, channels=("tilt", "motor"),
+                   n: int = 400) -> dict:
+    """The identified weights of ``channels`` with the allowance max-ed in: each channel's design weight
+    covers ``max(|W_k|, allowance envelope)`` on ``n`` log-spaced points from 1e-3 rad/s to Nyquist
+    (:func:`covering_weight` of order ``design.order``); the other entries unchanged.
+
+    Both forward models see the same duty, so a common input perturbation ``u (1 + W_a Delta_a)`` is one
+    point of the set of independent output perturbations ``G_k (1 + W'_k Delta_k)`` with
+    ``|W'_k| >= |W_a|`` (``Delta_k = W_a Delta_a / W'_k``): the design weights cover both the identified
+    uncertainty and the allowance, with two scalar channels (the structure of the identified weights'
+    problem, which SB10AD solves; module docstring).
+
+    Returns
+    -------
+    dict
+        Entry name -> weight (uncertainty.json-like entries for ``channels``, with ``check`` and
+        ``identified``: the identified weight's numerator and denominator).
+    """
+    from ..analysis.robust import _weights, weight_response
+
+    table = _weights(weights)
+    missing = [c for c in channels if c not in table]
+    if missing:
+        raise InputError(f"the synthesis needs the uncertainty weights of {', '.join(missing)} (uncertainty.json)")
+    out = dict(table)
+    w = _cover_grid(T0, n)
+    env = allowance_envelope(w, T0, design)
+    for c in channels:
+        if _weight_kind(table[c]) != "multiplicative":
+            raise InputError(f"the allowance is max-ed into multiplicative weights only; {c} is additive")
+        own = np.abs(weight_response(table[c], w))
+        entry = covering_weight(np.maximum(own, env), T0, order=design.order, omega=w, lowest=w[0])
+        entry["check"]["rule"] = ("|W'(e^{jwT0})| >= max(|W_identified|, max_{w' <= w} |(1 + r) e^{-j w' d T0} - 1|) "
+                                  "on the grid")
+        entry["check"]["allowance_dominates_above_rad_s"] = (float(w[np.argmax(env >= own)])
+                                                             if np.any(env >= own) else None)
+        out[c] = entry
+    return out
+
+
+def _weight_kind(weight):
+    from ..analysis.robust import _weight_spec
+
+    return _weight_spec(weight)[3]
 
 
 @dataclass(frozen=True)
