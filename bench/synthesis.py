@@ -6,7 +6,9 @@ stabilises the identified models), ``hinf`` and ``mu``: mu peak (upper/lower bou
 margin of robust_stability with the identified weights, the theta profile's first step on the
 identified models (overshoot, 2 % settling, peak |u|), controller order, the nonlinear twin
 (upright through every time response and the step tracked to 1 %), and the physical family's
-fraction stable at +-40 % on 40 copies (one or two samples of extra delay).
+fraction stable at +-40 % on 40 copies (one or two samples of extra delay).  Below the table: each
+mu design's D-K peaks per accepted iteration and the anti-windup demonstration (steps 2 % and 5 %
+beyond the largest unsaturated one on the identified models, anti-windup on and off).
 
     python bench/synthesis.py
 """
@@ -29,7 +31,7 @@ from sysid.design import design_cascade
 from sysid.errors import InputError
 from sysid.identify import identify
 from sysid.sim import ExperimentConfig, SAMPLE_FAULTS, simulate
-from sysid.synthesis import synthesize
+from sysid.synthesis import synthesize, windup_demonstration
 from sysid.weights import model_weights
 
 DATA = Path(__file__).resolve().parent.parent / "data"
@@ -95,15 +97,25 @@ def main(argv=None):
             cases.append((f"{robot} (simulated)", logs, robot))
         # the sample logs are of the nxtway_gs: closed on its twin too
         cases[0] = (cases[0][0], cases[0][1], "nxtway_gs")
-        timings = []
+        timings, details = [], []
         for label, logs, robot in cases:
             models, levels, weights = _identify(logs)
             designs = _designs(models, levels, weights)
             for name in ("cascade derived", "cascade paper", "hinf", "mu"):
                 print(_row(label, name, designs[name], weights, robot))
             timings.append(f"{label}: hinf {designs['hinf seconds']:.1f} s, mu {designs['mu seconds']:.1f} s")
+            mu = designs["mu"]
+            for part, p in (("forward", mu.forward), ("yaw", mu.yaw.part if mu.yaw else None)):
+                if p is not None and p.dk is not None:
+                    details.append(f"{label} mu {part} D-K peaks: " + ", ".join(f"{v:.3g}" for v in p.dk.peaks)
+                                   + f" ({p.dk.stop})")
+            for m in ("hinf", "mu"):
+                demo = windup_demonstration(designs[m], overdrive=(1.02, 1.05))
+                details.append(f"{label} {m}: " + demo.summary().replace("\n", "\n    "))
     print()
     print("synthesis time (this machine): " + "; ".join(timings))
+    print()
+    print("\n".join(details))
     return 0
 
 

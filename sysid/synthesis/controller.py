@@ -12,8 +12,11 @@ D-K iteration's best (:func:`~sysid.synthesis.dk.dk_iteration`).
 
 Design uncertainty: the forward part is designed robust to the identified weights and to the
 actuation allowance of :class:`~sysid.synthesis.plant.DesignUncertainty` (``delay_allowance``
-periods of extra delay with a gain within ``1 +- gain_allowance``; off by default); the yaw part
-to its identified weights.  The analysis' mu is computed with the identified weights alone.
+periods of extra delay with a gain within ``1 +- gain_allowance``; by default 2 samples and +-40 %,
+max-ed into the tilt and motor weights); the yaw part to its identified weights.  The analysis' mu is
+computed with the identified weights alone.
+
+Anti-windup under saturation is shown by :func:`sysid.synthesis.windup.windup_demonstration`.
 
 Reduction: each part is reduced by the discrete balanced truncation with matched DC gain
 (:func:`sysid.design.balanced_reduction`, unstable modes kept) to the lowest order whose loop on

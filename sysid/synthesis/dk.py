@@ -3,26 +3,33 @@ r"""D-K iteration: mu synthesis on a generalised plant (:class:`~sysid.synthesis
 The structure is the analysis' for the channel (one complex scalar per uncertain model) plus one
 full complex performance block ``w_perf -> z_perf`` (robust performance; the block is made square
 by zero rows or columns, which leaves mu unchanged: the padded entries of a perturbation multiply
-zeros).  Each iteration:
+zeros).  The first step is the ``"hinf"`` design (``D = I``, :func:`~sysid.synthesis.hinf.hinf_controller`).
+Then, from the current controller ``K`` with closed loop ``M = F_l(P, K)``:
 
-1. K step: the H-infinity controller of the scaled plant ``diag(D, I) P diag(D^-1, I)``
-   (:func:`~sysid.synthesis.hinf.hinf_controller`; the first iteration has ``D = I`` and is the
-   ``"hinf"`` design).
-2. mu of the closed loop ``M = F_l(P, K)`` on the frequency grid by
-   :func:`sysid.analysis.mu.mu_upper`, whose optimal scalings ``D(w)`` (one positive number per
-   block, normalised to 1 on the performance block) are the D step's data.
-3. D step: each channel's ``d_k(w)`` is fitted by a stable, minimum-phase real rational function
-   of order ``order`` (:func:`fit_dscale`; when SB10AD fails on the scaled plant, as it does on
-   the forward plants of the twin's logs for orders 1-2, whose fits put poles near the weights'
-   near-integrators and leave both Riccati solutions with reciprocal conditions of 1e-15, the
-   next lower order is used, down to constants), ``d(s) = g prod_i (s + z_i) / (s + p_i)`` with
-   ``z_i, p_i > 0`` (so ``d`` and ``1/d`` are stable): least squares on ``log |d|`` over the grid
-   in the parameters' logarithms; discretised by the bilinear transform at ``T0``.
+1. mu of ``M`` on the frequency grid by :func:`sysid.analysis.mu.mu_upper`, whose optimal scalings
+   ``d_k(w)`` (one positive number per channel, relative to the performance block) are the data.
+2. D fits, tried in turn: (a) the *min-norm* fit (:func:`refine_dscales`): the stable
+   minimum-phase ``d_k(s) = g prod_i (s + z_i)/(s + p_i)`` of order ``order`` (``z_i, p_i > 0``, so
+   ``d`` and ``1/d`` are stable) minimising the peak over the grid of ``sigma_max(D M D^-1)`` --
+   the current controller's scaled closed-loop norm, which bounds the next K step's optimal gamma --
+   started from (b) the *log fit* (:func:`fit_dscale`: least squares on ``log |d|``, weighted by
+   ``sqrt(mu / max mu)``).  Both on the bilinear transform's warped axis (:func:`warped`), so the
+   discretised ``d`` takes the fitted values on the unit circle.
+3. K step for a fit: the H-infinity controllers of the scaled plant ``diag(D, I) P diag(D^-1, I)``
+   at each of :data:`K_STEP_FACTORS` times its optimal gamma
+   (:func:`~sysid.synthesis.hinf.hinf_controllers`); the one with the lowest mu peak.
+4. The D step is *accepted* only when that peak is below ``(1 - tol)`` times the current one;
+   otherwise the next fit is tried, and when none is accepted the iteration stops with the current
+   controller.
 
-It stops when the mu peak stops falling: when an iteration lowers the peak by less than
-``tol`` (relative) or raises it; the controller with the lowest peak is kept.  Every iteration's
-peak (upper bound, robust performance) and its robust-stability part (the uncertainty channels
-alone) are reported.
+So the accepted iterations' peaks fall strictly: mu improves on hinf or the design is hinf's.  By
+construction the min-norm fit's scaled peak of the current controller is at most the log fit's and
+at least its mu, and a K step at the optimal gamma could only lower it; in practice SB10AD's
+existence test on the scaled plants is unreliable near that bound (on the NXTway's logs the
+current controller achieved 2.02 on a scaled plant for which the bisection found no controller
+below 3.49), which is why several gamma factors and two fits are tried and the acceptance test
+guards the descent.  Every attempt is reported (:attr:`DKResult.attempts`), with each accepted
+iteration's peak (upper bound, robust performance) and its robust-stability part.
 """
 
 from __future__ import annotations
@@ -35,7 +42,8 @@ from scipy import optimize
 from ..errors import InputError
 from .hinf import HinfResult, hinf_controller, hinf_controllers, lft
 
-__all__ = ["DScale", "fit_dscale", "refine_dscales", "scaled_norm", "warped", "closed_loop_response", "DKIteration", "DKResult", "dk_iteration", "closed_loop_mu", "dk_grid"]
+__all__ = ["DScale", "fit_dscale", "refine_dscales", "scaled_norm", "warped", "closed_loop_response", "DKIteration",
+           "DKResult", "dk_iteration", "closed_loop_mu", "dk_grid", "K_STEP_FACTORS"]
 
 
 K_STEP_FACTORS = (1.02, 1.1, 1.25, 1.5)
@@ -368,7 +376,8 @@ def dk_iteration(problem, *, max_iter: int = 6, order: int = 2, tol: float = 0.0
         A D step is accepted when it lowers the mu peak by more than this fraction; the iteration
         stops when no D fit does.
     gamma_factor : float
-        Sub-optimality of every K step (:func:`~sysid.synthesis.hinf.hinf_controller`).
+        Sub-optimality of the first (hinf) K step (:func:`~sysid.synthesis.hinf.hinf_controller`); the
+        D steps choose theirs among :data:`K_STEP_FACTORS`.
     omega : array_like, optional
         Grid of the mu evaluations and fits (default :func:`dk_grid`).
 

@@ -27,23 +27,35 @@ diagonal scaling ``G_k``), but H-infinity is not: in input form the tilt weight'
 s = 0 (1257 on the NXTway's logs, where the tilt model's zero at z = 1 makes the relative error
 grow) meets the motor channel's input at DC and bounds gamma from below by it.
 
-Design uncertainty (:class:`DesignUncertainty`): besides the identified channels, the forward
-plant carries an ``actuator`` channel, one input-multiplicative perturbation of the duty common to
-both forward models, ``u_act = u (1 + W_a Delta_a)`` (input form: ``z_actuator = W_a u``, ``w_actuator``
-added to ``u``).  ``|W_a|`` overbounds, on the unit circle at ``T0``, the error of a gain within
-``1 +- gain_spread`` combined with up to ``delay_samples`` periods of unmodelled actuation delay,
-``max over the band below w of |(1 + r) e^{-j w d T0} - 1|`` (the larger gain is the worse one;
-the envelope is taken non-decreasing so that a low-order high-pass covers it).  The weight is a
-stable minimum-phase rational function fitted to that envelope in log magnitude and lifted by
-the largest ratio on a 400-point grid up to Nyquist, so it covers it there (verified,
-:func:`actuator_weight`).  The identified weights are not changed: the design is robust to them
-*and* to the allowance; the analysis' mu keeps the identified weights alone.
+Design uncertainty (:class:`DesignUncertainty`, on by default: 2 samples, +-40 %): the identified
+weights come from the logs of one robot and cover what the logs show -- the tilt weight is 0.002 at
+30 rad/s on the NXTway's logs -- while the physical family of the analysis (every parameter within
++-40 %, one or two samples more delay) sits at relative errors of 0.3 (median) to 0.7 (90th
+percentile) from 0.1 to 50 rad/s in both forward models.  The design is therefore made robust to an
+actuation allowance besides them: a gain within ``1 +- gain_spread`` with up to ``delay_samples``
+periods of unmodelled delay, whose error is ``max over the band below w of |(1 + r) e^{-j w d T0} - 1|``
+(:func:`allowance_envelope`; the larger gain is the worse one; the envelope is taken non-decreasing
+so that a low-order high-pass covers it).  Two forms (:func:`sysid.synthesis.synthesize`'s
+``allowance_form``):
+
+- ``"max"`` (default, :func:`design_weights`): each forward channel's weight covers ``max(|W_k|,
+  envelope)``.  Both models see the same duty, so the common perturbation ``u (1 + W_a Delta_a)`` is a
+  point of the independent ones ``G_k (1 + W'_k Delta_k)`` when ``|W'_k| >= |W_a|``: conservative, and
+  the plant keeps the two scalar channels of the identified problem, which SB10AD solves.
+- ``"channel"``: a separate input-multiplicative actuator channel at the duty, ``u_act = u (1 + W_a
+  Delta_a)`` (input form: ``z_actuator = W_a u``, ``w_actuator`` added to ``u``), beside the identified
+  channels (:func:`actuator_weight`).  SB10AD reports "not admissible" (INFO 6) at every gamma for it
+  with the tilt channel; SB10DD finds badly conditioned controllers (:mod:`sysid.synthesis.hinf`).
+
+Each weight is a stable minimum-phase rational function fitted to its target in log magnitude and
+lifted by the largest ratio on a 400-point grid from 1e-3 rad/s to Nyquist, so it covers it there
+(verified, :func:`covering_weight`).  The analysis' mu keeps the identified weights alone.
 
 Performance weights (:class:`PerformanceRule`; the derived preset's rules,
 :mod:`sysid.design.presets`):
 
-- tracking ``z_e = W_e (r - y)``, ``y`` the true angle (``tracking="true"``, the default) or the
-  measured one, noise included (``"measured"``).  With the true angle the measurement noise alone
+- tracking ``z_e = W_e (r - y)``, ``y`` the measured angle, noise included (``tracking="measured"``,
+  the default: what the controller can see and zero) or the true one (``"true"``).  With the true angle the measurement noise alone
   bounds the optimal gamma by ``W_e(0) n_theta`` whatever the controller (4.68 on the NXTway's
   logs: a 1e-3 relative error asked of an angle measured to 5e-3 rad; the forward optimum, 4.82,
   is that bound), so every uncertainty channel is slack below it and the D-K iteration cannot
@@ -100,9 +112,9 @@ class PerformanceRule:
         ``w_b`` of the yaw angle, rad/s; None: the derived preset's ``yaw_bandwidth``.
     sigma_factor : float or None
         Bryson maxima ``x_max = sigma_factor sigma_x``; None: the derived preset's.
-    tracking : {"true", "measured"}
-        The tracked angle in ``z_e``: the true one (default) or the measured one, noise included
-        (module docstring).
+    tracking : {"measured", "true"}
+        The tracked angle in ``z_e``: the measured one, noise included (default), or the true one
+        (module docstring: with the true angle the noise pins the optimal gamma, and D-K cannot act).
     """
 
     sensitivity_peak: float = 2.0
@@ -139,7 +151,7 @@ class DesignUncertainty:
         Relative low-frequency gain spread of the actuation, ``0 <= r < 1`` (the duty's gain within
         ``1 +- r``).
     order : int
-        Order of the rational overbound of the allowance (1-4).
+        Order of the rational overbound of the design weights (1-4).
     """
 
     delay_samples: float = 2.0
