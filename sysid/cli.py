@@ -47,7 +47,8 @@ from .io.models_json import load_models, load_models_from_identification, load_s
 from .io.output import MARKER, check_out_dir, figure_png, write_results
 from .parallel import AUTO_JOBS_MAX, CONNECT_TIMEOUT, IDENTIFY_PRELOAD, DaskMap, ProcessMap, auto_jobs, take_prestarted
 from .progress import Stage
-from .report import model_figures, plot_uncertainty, render_report
+from .report import render, render_report
+from .report.model_figures import FIGURE_KINDS, model_figure_task
 from .synthesis import synthesize
 from .report.html import DOCUMENTS, report_from_folder
 from .signals import EXPERIMENTS
@@ -337,68 +338,87 @@ def _uncertainty_options(args):
 
 
 _TIME_FIGURES = "figures/time responses"  # the time-response figures, made by one call
-_MODEL_FIGURES = "figures/models"  # the models' figures, made by one call
 
 
-def _figures(args, *, models=None, weights=None, analysis=None):
-    """The figures of one part of the job (stage "figures"): the models' residuals, Bode plots and
-    pole-zero maps (``models``: the identification and its dataset), the uncertainty plots
-    ``figures/uncertainty_<key>.png`` of ``weights``, or the analysis figures of ``analysis``
-    (see :func:`_analysis_into`); name -> Figure."""
-    todo = [] if models is None else [(_MODEL_FIGURES, model_figures, models, {})]
-    todo += [] if weights is None else [
-        (f"figures/uncertainty_{key}.png", plot_uncertainty, (w,), {"title": f"{key}: {w.kind} uncertainty"})
-        for key, w in weights.items()]
-    if analysis is not None:
-        from .analysis import figures  # the analysis figures (each imports matplotlib.pyplot itself)
+def _figures(args, analysis):
+    """The analysis figures of ``analysis`` (see :func:`_analysis_into`; stage "figures"):
+    name -> Figure.  (Their objects do not pickle: they are drawn here, and rendered by the work
+    map.)"""
+    from .analysis import figures  # the analysis figures (each imports matplotlib.pyplot itself)
 
-        fa, rs, ta = analysis
-        todo += [(f"figures/analysis_{name}.png", plot, (fa,), {})
-                 for name, plot in (("singular_values", figures.plot_singular_values),
-                                    ("sensitivity", figures.plot_sensitivity), ("margins", figures.plot_margins))]
-        if rs is not None:
-            todo.append(("figures/analysis_mu.png", figures.plot_mu, (rs,), {}))
-        todo.append((_TIME_FIGURES, plot_time_responses, (ta,), {}))
-    if not todo:
-        return {}
+    fa, rs, ta = analysis
+    todo = [(f"figures/analysis_{name}.png", plot, (fa,))
+            for name, plot in (("singular_values", figures.plot_singular_values),
+                               ("sensitivity", figures.plot_sensitivity), ("margins", figures.plot_margins))]
+    if rs is not None:
+        todo.append(("figures/analysis_mu.png", figures.plot_mu, (rs,)))
+    todo.append((_TIME_FIGURES, plot_time_responses, (ta,)))
     _select_backend()
     step = Stage(getattr(args, "on_progress", None), "figures", len(todo))
     made = {}
-    for name, plot, plot_args, kwargs in todo:
-        fig = plot(*plot_args, **kwargs)
+    for name, plot, plot_args in todo:
+        fig = plot(*plot_args)
         if name == _TIME_FIGURES:  # one figure per time response
             made.update({f"figures/time_{key}.png": f for key, f in fig.items()})
-        elif name == _MODEL_FIGURES:  # three per model
-            made.update(fig)
         else:
             made[name] = fig
         step(Path(name).stem)
     return made
 
 
+def _model_figure_tasks(args, ident, dataset):
+    """The models' residual, Bode and pole-zero figures as work units (stage "figures": queued
+    here, drawn and rendered by the work map, :mod:`sysid.report.render`)."""
+    step = Stage(getattr(args, "on_progress", None), "figures", 1)
+    tasks = [model_figure_task(f, dataset, ident.options.detrend) for f in ident.fitted]
+    step("models")
+    return render.model_pngs, tasks, len(FIGURE_KINDS) * len(tasks)
+
+
+def _uncertainty_figure_tasks(args, weights):
+    """The uncertainty plots ``figures/uncertainty_<key>.png`` as work units (as
+    :func:`_model_figure_tasks`)."""
+    step = Stage(getattr(args, "on_progress", None), "figures", len(weights))
+    tasks = []
+    for key, w in weights.items():
+        tasks.append((f"figures/uncertainty_{key}.png", w, f"{key}: {w.kind} uncertainty"))
+        step(f"uncertainty_{key}")
+    return render.uncertainty_pngs, tasks, len(tasks)
+
+
 class _Rendering:
     """The figures' PNG rendering, started part by part as the job makes them: with the work map
-    of --jobs the workers render a part while this process goes on with the next stage (and, once
-    it waits, renders what no worker has started); serially each part is rendered when collected.
-    The bytes are the same either way."""
+    of --jobs the workers render a part (the models' and the weights' figures: draw it too) while
+    this process goes on with the next stage (and, once it waits, renders what no worker has
+    started); serially each part is rendered when collected.  The bytes are the same either way."""
 
     def __init__(self, args):
         self.render = getattr(args, "work_map", None) or map
         self.progress = getattr(args, "on_progress", None)
-        self.parts = []
+        self.parts = []  # (number of figures, iterator of {name: PNG bytes})
 
     def add(self, figures):
+        """Figures drawn here (name -> Figure)."""
         if figures:
-            self.parts.append((list(figures), self.render(figure_png, list(figures.values()))))
+            names = list(figures)
+            pngs = self.render(figure_png, list(figures.values()))
+            self.parts.append((len(names), ({n: png} for n, png in zip(names, pngs))))
+
+    def add_units(self, unit, tasks, n_figures):
+        """Figures drawn where they are rendered: ``unit(task)`` -> {name: PNG bytes} (a work unit
+        of :mod:`sysid.report.render`), ``n_figures`` in all."""
+        if tasks:
+            self.parts.append((n_figures, self.render(unit, tasks)))
 
     def collect(self):
         """name -> PNG bytes of every figure added."""
-        step = Stage(self.progress, "rendering", sum(len(names) for names, _ in self.parts))
+        step = Stage(self.progress, "rendering", sum(n for n, _ in self.parts))
         out = {}
-        for names, pngs in self.parts:
-            for name, png in zip(names, pngs):
-                out[name] = png
-                step(Path(name).stem)
+        for _, pngs in self.parts:
+            for part in pngs:
+                for name, png in part.items():
+                    out[name] = png
+                    step(Path(name).stem)
         return out
 
 
@@ -428,7 +448,7 @@ def _identify_files(args, out, *, notes=None):
     files = {"ingest.json": dataset.report.to_dict(), "models.json": doc, "models.mat": doc}
     rendering = _Rendering(args)
     if ident.fitted:
-        rendering.add(_figures(args, models=(ident, dataset)))
+        rendering.add_units(*_model_figure_tasks(args, ident, dataset))
     weights = None
     if ident.fitted and not args.no_uncertainty:
         weights = model_weights(ident, dataset, options=_uncertainty_options(args),
@@ -436,7 +456,7 @@ def _identify_files(args, out, *, notes=None):
         print("", file=out)
         print(weights.summary(), file=out)
         files["uncertainty.json"] = weights.to_dict()
-        rendering.add(_figures(args, weights=weights))
+        rendering.add_units(*_uncertainty_figure_tasks(args, weights))
     comparison = None
     if not args.no_design:
         models = load_models_from_identification(ident)
@@ -444,7 +464,7 @@ def _identify_files(args, out, *, notes=None):
         if cas is not None and not args.no_analysis:
             analysis = _analysis_into(cas, weights, args, files, out, notes=notes)
             if analysis is not None:
-                rendering.add(_figures(args, analysis=analysis))
+                rendering.add(_figures(args, analysis))
                 if args.synthesis:
                     comparison = _comparison(models, ident.levels, args, weights, cas, analysis)
     files.update(rendering.collect())
@@ -571,7 +591,7 @@ def _cmd_analyze(args, out):
     if analysis is None:
         return 1
     rendering = _Rendering(args)
-    rendering.add(_figures(args, analysis=analysis))
+    rendering.add(_figures(args, analysis))
     files.update(rendering.collect())
     _write(target, files, out, mode="update")
     if Path(target).resolve() == folder.resolve() and (folder / "report.html").is_file():

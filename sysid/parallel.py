@@ -171,7 +171,7 @@ class ProcessMap:
             with _sigint_blocked():  # each submit starts a worker until there are ``jobs - 1``
                 self._started = [self._executor.submit(_noop) for _ in range(jobs - 1)]
         except BaseException:
-            self.close(terminate=True)
+            self.close()
             raise
 
     def _ready(self):
@@ -197,22 +197,21 @@ class ProcessMap:
                 return
             yield _unwrap(_guarded(fn, item))
 
-    def close(self, *, terminate=False):
-        """End the workers: after their current tasks, or at once with ``terminate`` (also when a
-        worker is still starting: its imports are not waited for)."""
+    def close(self):
+        """End the workers, at once.  Whatever one still runs was given up by its map (a map's
+        results are consumed, abandoned or interrupted before the map is closed), and waiting for
+        idle workers to wind down took 0.3 s, a fixed cost of every command."""
         ex = self._executor
-        terminate = terminate or not all(f.done() for f in getattr(self, "_started", ()))
-        if terminate:
-            for p in list((getattr(ex, "_processes", None) or {}).values()):
-                with contextlib.suppress(Exception):
-                    p.terminate()
+        for p in list((getattr(ex, "_processes", None) or {}).values()):
+            with contextlib.suppress(Exception):
+                p.terminate()
         ex.shutdown(wait=True, cancel_futures=True)
 
     def __enter__(self):
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        self.close(terminate=exc_type is not None)  # an error or Ctrl-C: running tasks are not waited for
+        self.close()
 
 
 class _Shared:
@@ -293,7 +292,7 @@ def auto_jobs():
     return max(1, min(cpus, AUTO_JOBS_MAX))
 
 
-IDENTIFY_PRELOAD = ("sysid.io.logs", "sysid.identify", "sysid.weights", "sysid.io.output")
+IDENTIFY_PRELOAD = ("sysid.io.logs", "sysid.identify", "sysid.weights", "sysid.report.render")
 """The modules of identify's work units, which its workers import when they start."""
 
 _PRESTARTED = []  # the ProcessMap of prestart(), until take_prestarted() takes it
@@ -311,7 +310,7 @@ def discard_prestarted():
     """End the map of :func:`prestart` if no command took it (before the process exits: its
     queues' semaphores are released, which the resource tracker would otherwise report as leaked)."""
     while _PRESTARTED:
-        _PRESTARTED.pop().close(terminate=True)
+        _PRESTARTED.pop().close()
 
 
 def take_prestarted(jobs, preload):
@@ -322,7 +321,7 @@ def take_prestarted(jobs, preload):
     pmap = _PRESTARTED.pop()
     if pmap.jobs == jobs and pmap.preload == tuple(preload):
         return pmap
-    pmap.close(terminate=True)
+    pmap.close()
     return None
 
 

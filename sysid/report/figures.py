@@ -210,10 +210,11 @@ def plot_uncertainty(weight, *, title="", ax=None, max_lines=60):
     -------
     matplotlib.figure.Figure
     """
-    if ax is None:
-        import matplotlib.pyplot as plt  # here, not at the top: matplotlib costs ~0.4 s to import
+    if ax is None:  # without pyplot (no backend), as the model figures: it may be drawn in a worker process
+        from matplotlib.figure import Figure  # here, not at the top: matplotlib costs ~0.4 s to import
 
-        fig, ax = plt.subplots(figsize=(7, 4.2))
+        fig = Figure(figsize=(7, 4.2))
+        ax = fig.subplots()
     else:
         fig = ax.figure
     own = ax is fig.axes[0] and len(fig.axes) == 1

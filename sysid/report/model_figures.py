@@ -36,7 +36,8 @@ from ..uncertainty import sampled_responses, weight_grid
 from ..validate import resid
 from .figures import grid
 
-__all__ = ["model_figures", "figure_stem", "model_figure_names", "FIGURE_KINDS"]
+__all__ = ["model_figures", "model_figure_task", "figures_of_model", "figure_stem", "model_figure_names",
+           "FIGURE_KINDS"]
 
 FIGURE_KINDS = ("residuals", "bode", "pzmap")
 """The figures drawn per model, in the order of :func:`model_figure_names`."""
@@ -304,6 +305,40 @@ def plot_pzmap(result, *, title, n_samples=200, seed=0):
     return _finish(fig, (ax,))
 
 
+def model_figure_task(fitted, dataset, detrend, *, confidence=0.95, n_samples=200, seed=0):
+    """What :func:`figures_of_model` draws of one identified model, as one picklable tuple (a
+    process map's work unit: the figures can be made where they are rendered).
+
+    Parameters
+    ----------
+    fitted : FittedModel
+        One model of an :class:`~sysid.identify.Identification`.
+    dataset : Dataset
+        The dataset it was identified on.
+    detrend : str
+        The identification's detrending (``Identification.options.detrend``).
+    confidence, n_samples, seed
+        As :func:`model_figures`.
+    """
+    m = fitted.result.model
+    inputs = (m.input_name,) if isinstance(m, PolynomialModel) else m.input_names
+    head = f"{fitted.label}: {fitted.row.describe_structure(m)}, {fitted.row.signals}"
+    data = deviations(fitted.row.select(dataset), detrend)
+    return (fitted.label, head, inputs, fitted.result, fitted.fit_1step, data, confidence, n_samples, seed)
+
+
+def figures_of_model(task):
+    """The residual, Bode and pole-zero figures of one model (:func:`model_figure_task`):
+    name -> Figure, as :func:`model_figure_names` names them."""
+    label, head, inputs, result, fit_1step, data, confidence, n_samples, seed = task
+    names = model_figure_names(label)
+    r = resid(result.model, data)
+    return {names["residuals"]: plot_residuals(r, title=f"{head}\nresiduals: {r.verdict}", input_names=inputs),
+            names["bode"]: plot_bode(result, title=f"{head}: frequency response (fit {fit_1step:.1f} % one step "
+                                                   "ahead)", confidence=confidence, n_samples=n_samples, seed=seed),
+            names["pzmap"]: plot_pzmap(result, title=f"{head}: poles and zeros", n_samples=n_samples, seed=seed)}
+
+
 def model_figures(ident, dataset, *, confidence=0.95, n_samples=200, seed=0):
     """The residual, Bode and pole-zero figures of every identified model.
 
@@ -328,15 +363,6 @@ def model_figures(ident, dataset, *, confidence=0.95, n_samples=200, seed=0):
     """
     out = {}
     for f in ident.fitted:
-        m = f.result.model
-        names = model_figure_names(f.label)
-        inputs = (m.input_name,) if isinstance(m, PolynomialModel) else m.input_names
-        structure = f.row.describe_structure(m)
-        head = f"{f.label}: {structure}, {f.row.signals}"
-        r = resid(m, deviations(f.row.select(dataset), ident.options.detrend))
-        out[names["residuals"]] = plot_residuals(r, title=f"{head}\nresiduals: {r.verdict}", input_names=inputs)
-        out[names["bode"]] = plot_bode(f.result, title=f"{head}: frequency response (fit {f.fit_1step:.1f} % "
-                                                        "one step ahead)", confidence=confidence,
-                                       n_samples=n_samples, seed=seed)
-        out[names["pzmap"]] = plot_pzmap(f.result, title=f"{head}: poles and zeros", n_samples=n_samples, seed=seed)
+        out.update(figures_of_model(model_figure_task(f, dataset, ident.options.detrend, confidence=confidence,
+                                                      n_samples=n_samples, seed=seed)))
     return out
