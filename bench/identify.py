@@ -9,7 +9,7 @@ Two measurements:
    records when each stage (ingest, identification, figures, uncertainty, design, analysis,
    rendering, report, writing) starts and ends (wall time, and this process' CPU time: what the
    stage costs here whatever else the machine runs), and a thread that samples this process's resident
-   memory every 10 ms: the time and the peak RSS per stage.  A stage that runs more than once
+   memory every 50 ms (at 10 ms the sampling itself cost a second of CPU): the time and the peak RSS per stage.  A stage that runs more than once
    (the figures, made part by part) is summed.
 
 Run:  python bench/identify.py [--jobs 1 2] [--repeat 3]
@@ -73,7 +73,7 @@ class Recorder:
         self._thread.start()
 
     def _sample(self):
-        while not self._stop.wait(0.01):
+        while not self._stop.wait(0.05):
             if self.current is not None:
                 self.peaks[self.current] = max(self.peaks.get(self.current, 0.0), _rss_mb())
 
