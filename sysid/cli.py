@@ -36,7 +36,9 @@ from .cli_progress import renderer
 from .design import PRESETS, CascadeOptions, design_cascade
 from .design.options import YAW_STRUCTURES
 from .sim.robot import get_robot
+from .synthesis import ALLOWANCE_FORMS, PerformanceRule, SynthesizedController, plot_windup, windup_demonstration
 from .synthesis import METHODS as SYNTHESIS_METHODS
+from .synthesis.plant import TRACKING
 from .errors import InputError
 from .export.command import add_export_parser
 from .estimate.spec import FOCUS, INITIAL, OFFSETS
@@ -50,7 +52,7 @@ from .progress import Stage
 from .report import render, render_report
 from .report.model_figures import FIGURE_KINDS, model_figure_task
 from .synthesis import synthesize
-from .report.html import DOCUMENTS, report_from_folder
+from .report.html import ANTI_WINDUP_FIGURE, DOCUMENTS, report_from_folder
 from .signals import EXPERIMENTS
 from .sim import ROBOTS, SAMPLE_FAULTS, ExperimentConfig, simulate
 from .sim.excitation import KINDS as EXCITATIONS
@@ -302,6 +304,14 @@ _POSITIVE = _number(low=0.0, high=1e12, low_open=True)
 _TS = _number(low=1e-6, high=10.0)  # 1 MHz to 0.1 Hz: what a robot's DSP streams
 
 
+def _GAIN_ALLOWANCE(text):
+    """argparse type of --gain-allowance: a number in [0, 1)."""
+    v = _number(low=0.0, high=1.0)(text)
+    if v >= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0 and below 1, got {text!r}")
+    return v
+
+
 def _delay(text):
     """argparse type of a delay option: seconds >= 0 or 'estimate'."""
     if text == "estimate":
@@ -346,13 +356,15 @@ def _figures(args, analysis):
     map.)"""
     from .analysis import figures  # the analysis figures (each imports matplotlib.pyplot itself)
 
-    fa, rs, ta = analysis
+    fa, rs, ta, aw = analysis
     todo = [(f"figures/analysis_{name}.png", plot, (fa,))
             for name, plot in (("singular_values", figures.plot_singular_values),
                                ("sensitivity", figures.plot_sensitivity), ("margins", figures.plot_margins))]
     if rs is not None:
         todo.append(("figures/analysis_mu.png", figures.plot_mu, (rs,)))
     todo.append((_TIME_FIGURES, plot_time_responses, (ta,)))
+    if aw is not None:
+        todo.append((ANTI_WINDUP_FIGURE, plot_windup, (aw,)))
     _select_backend()
     step = Stage(getattr(args, "on_progress", None), "figures", len(todo))
     made = {}
@@ -532,6 +544,9 @@ def _analysis_into(cas, weights, args, files, out, *, notes=None):
             ta = time_responses(cas, robot=robot)
             forward = rs is not None and any(g.name == "forward-backward loop" for g in rs.groups)
             fam = family_robustness(cas, robot, robust=rs if forward else None, loop=loop) if robot else None
+            # the synthesised controller's anti-windup shown under saturation (the cascade's held
+            # integrators are in its time responses already)
+            aw = windup_demonstration(cas) if isinstance(cas, SynthesizedController) else None
     except (InputError, np.linalg.LinAlgError) as exc:  # an analysis that fails is reported, not fatal
         note = f"analysis: not possible for this design ({type(exc).__name__}: {exc})"
         print(f"\n{note}", file=out)
@@ -539,12 +554,13 @@ def _analysis_into(cas, weights, args, files, out, *, notes=None):
             notes.append(note)
         return None
     step("analysis")
-    for part in (fa, rs, ta, fam):
+    for part in (fa, rs, ta, fam, aw):
         if part is not None:
             print("", file=out)
             print(part.summary(), file=out)
-    files["analysis.json"] = analysis_document(fa, rs, ta, family=fam.to_dict() if fam else None)
-    return fa, rs, ta
+    files["analysis.json"] = analysis_document(fa, rs, ta, family=fam.to_dict() if fam else None,
+                                               anti_windup=aw.to_dict() if aw else None)
+    return fa, rs, ta, aw
 
 
 def _select_backend():
@@ -613,10 +629,17 @@ def _odometry(args):
     return r, b
 
 
+_SYNTHESIS_TUNING = ("delay_allowance", "gain_allowance", "allowance_form", "tracking")
+"""The options (args attributes) that tune a --synthesis design (None: synthesize's default)."""
+
+
 def _check_design_options(args):
     """The design's options that cannot work, as usage errors before any work: the odometry
     without its geometry, --synthesis without slycot, the weights or the design."""
     synthesis = getattr(args, "synthesis", None)
+    tuning = [f"--{k.replace('_', '-')}" for k in _SYNTHESIS_TUNING if getattr(args, k, None) is not None]
+    if tuning and not synthesis:
+        raise InputError(f"{' and '.join(tuning)} tune the --synthesis design: they go with --synthesis hinf|mu")
     if synthesis and getattr(args, "no_design", False):
         raise InputError(f"--synthesis {synthesis} designs the controller: it cannot go with --no-design")
     if synthesis and getattr(args, "no_uncertainty", False):
@@ -645,7 +668,11 @@ def _design(models, levels, args, weights, *, synthesis=None):
         if weights is None:
             raise InputError(f"--synthesis {synthesis} needs the uncertainty weights (do not give "
                              "--no-uncertainty; sysid design reads DIR/uncertainty.json)")
-        return synthesize(models, weights, method=synthesis, levels=levels, u_limit=args.u_limit)
+        tuning = {k: getattr(args, k) for k in _SYNTHESIS_TUNING if getattr(args, k, None) is not None}
+        tracking = tuning.pop("tracking", None)
+        rule = None if tracking is None else PerformanceRule(tracking=tracking)
+        return synthesize(models, weights, method=synthesis, levels=levels, u_limit=args.u_limit, rule=rule,
+                          **tuning)
     r, b = _odometry(args)
     return design_cascade(models, preset=args.preset, levels=levels, u_limit=args.u_limit,
                           yaw_structure=getattr(args, "yaw_structure", None), wheel_radius=r, track_width=b)
@@ -734,6 +761,19 @@ def _add_design_args(p):
     p.add_argument("--synthesis", choices=SYNTHESIS_METHODS,
                    help="design an H-infinity or mu (D-K iteration) controller instead of the cascade, from the "
                         "models and their uncertainty weights (needs slycot: pip install sysid[synthesis])")
+    s = inspect.signature(synthesize).parameters
+    p.add_argument("--delay-allowance", type=_number(low=0.0, high=100.0), metavar="SAMPLES",
+                   help="with --synthesis: unmodelled actuation delay the forward part is designed robust to, in "
+                        f"samples (default {s['delay_allowance'].default:g})")
+    p.add_argument("--gain-allowance", type=_GAIN_ALLOWANCE, metavar="R",
+                   help="with --synthesis: relative actuation gain spread allowed with it, 0 <= R < 1 (default "
+                        f"{s['gain_allowance'].default:g})")
+    p.add_argument("--allowance-form", choices=ALLOWANCE_FORMS,
+                   help="with --synthesis: the allowance max-ed into the tilt and motor weights, or as its own "
+                        f"actuator channel (default {s['allowance_form'].default})")
+    p.add_argument("--tracking", choices=TRACKING,
+                   help="with --synthesis: the tracking weight on the measured or the true wheel angle (default "
+                        f"{PerformanceRule().tracking})")
 
 
 def _add_fit_args(p):

@@ -184,6 +184,21 @@ def test_identify_designs_the_derived_cascade_and_design_runs_alone(full_run, lo
     np.testing.assert_array_equal(m["models"].tilt.B, np.array(tilt["B"]))
 
 
+def test_synthesis_options_reach_the_design(full_run, tmp_path, capsys):
+    """sysid design --synthesis hinf with the design-uncertainty and tracking options: controller.json
+    records what was asked (against the options given), and the options without --synthesis are a
+    usage error."""
+    pytest.importorskip("slycot")
+    out, _ = full_run
+    assert main(["design", str(out / "models.json"), "--synthesis", "hinf", "--delay-allowance", "1",
+                 "--gain-allowance", "0.2", "--tracking", "true", "--out", str(tmp_path / "s"), "-q"]) == 0
+    s = json.loads((tmp_path / "s" / "controller.json").read_text())["synthesis"]
+    asked = s["derivation"]["design_uncertainty"]["asked"]
+    assert (asked["delay_samples"], asked["gain_spread"]) == (1.0, 0.2) and s["rule"]["tracking"] == "true"
+    assert main(["design", str(out / "models.json"), "--tracking", "true", "--out", str(tmp_path / "x")]) == 2
+    assert "go with --synthesis" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
 def test_design_without_balance_models(yaw_run, tmp_path, capsys):
     out, text = yaw_run
     assert "design: skipped (no tilt model" in text and not (out / "controller.json").exists()

@@ -120,7 +120,7 @@ def _numeric(text):
 @pytest.mark.parametrize("text, says", [
     ("min_segmnt = 2", "unknown key 'min_segmnt' (did you mean 'min-segment'?)"),
     ("ts = 0.005", "unknown key 'ts' (did you mean 'Ts'?)"),
-    ("bogus = 1", "unknown key 'bogus'; valid keys: armax, bj, confidence,"),
+    ("bogus = 1", "unknown key 'bogus'; valid keys: allowance-form, armax, bj, confidence,"),
     ("[identify]\nTs = 0.005", "unknown key 'identify'"),
     ("config = 'other.toml'", "key 'config' is not an option a file can set"),
     ("Ts = 'abc'", "key 'Ts': expected a number, got 'abc'"),
@@ -193,6 +193,7 @@ def test_design_options_that_cannot_work_are_usage_errors_before_any_work(lab, t
     for extra, says in ((["--synthesis", "hinf", "--no-uncertainty"], "needs the uncertainty weights"),
                         (["--synthesis", "mu", "--no-design"], "cannot go with --no-design"),
                         (["--yaw-structure", "odometry"], "--wheel-radius and --track-width"),
-                        (["--wheel-radius", "0.04"], "go with --yaw-structure odometry")):
+                        (["--wheel-radius", "0.04"], "go with --yaw-structure odometry"),
+                        (["--tracking", "true", "--delay-allowance", "1"], "go with --synthesis hinf|mu")):
         err = _error(["identify", log, "--out", tmp_path / "x", *extra], capsys)
         assert says in err and not (tmp_path / "x").exists(), err

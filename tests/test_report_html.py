@@ -640,3 +640,27 @@ def test_comparison_table(synthesized, docs):
     assert 'id="comparison"' not in render_report(d, {}) and 'id="comparison"' not in render_report(docs, {})
     with pytest.raises(InputError, match="comparison: each row must be a mapping"):
         render_report(d, {}, comparison=[["hinf", 0.2]])
+
+
+def test_anti_windup_demonstration_in_the_time_responses(synthesized):
+    # truth: windup_demonstration's own runs of the synthesised controller, placed in analysis.json
+    # as the CLI places them; the table and the figure sit in the time-response section
+    from sysid.report.html import ANTI_WINDUP_FIGURE
+    from sysid.synthesis import windup_demonstration
+
+    d, s = synthesized
+    demo = windup_demonstration(s, overdrive=(1.02,), seconds=8.0)
+    a = {**d["analysis.json"], "anti_windup": demo.to_dict()}
+    png = base64.b64decode("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNk+M9QDwADhgGAWjR9awAAAABJRU5ErkJggg==")
+    html = render_report({**d, "analysis.json": a}, {ANTI_WINDUP_FIGURE: png})
+    time_section = html[html.index('<section id="time">'):]
+    time_section = time_section[:time_section.index("</section>")]
+    text = " ".join(Page(time_section).all_text.split())
+    assert f"Anti-windup under saturation ({demo.anti_windup})" in text
+    assert f"({demo.linear_step_limit:.3g} rad)" in text and "the synthesised controller's observer-based anti-windup" in text
+    sc = demo.scenarios[0]
+    for label, r in (("on", sc.on), ("off", sc.off)):
+        outcome = "bounded" if r.bounded else "diverged"
+        assert f"{sc.overdrive:g} × ({sc.step:.3g} rad){label}{outcome}" in text, text
+    assert ANTI_WINDUP_FIGURE in Page(time_section).images
+    assert "Anti-windup under saturation" not in render_report(d, {})

@@ -14,10 +14,12 @@ __all__ = ["analysis_document", "ROBUST_KEYS"]
 ROBUST_KEYS = ("mu_peak", "mu_peak_frequency", "mu_lower_peak", "mu_band", "robust_margin")
 
 
-def analysis_document(frequency, robust=None, time=None, *, family=None):
+def analysis_document(frequency, robust=None, time=None, *, family=None, anti_windup=None):
     """The JSON-able ``analysis.json`` of a :class:`~sysid.analysis.frequency.FrequencyAnalysis`,
     an optional :class:`~sysid.analysis.robust.RobustStability` (None without uncertainty weights)
-    and an optional :class:`~sysid.analysis.time.TimeAnalysis`."""
+    and an optional :class:`~sysid.analysis.time.TimeAnalysis`; ``family`` and ``anti_windup``
+    (a synthesised controller's :func:`~sysid.synthesis.windup_demonstration`) are their
+    documents, included only when given."""
     fa = frequency.to_dict()
     rs = robust.to_dict() if robust is not None else None
     doc = {key: (rs[key] if rs is not None else None) for key in ROBUST_KEYS}
@@ -25,4 +27,6 @@ def analysis_document(frequency, robust=None, time=None, *, family=None):
                time_responses=time.to_dict() if time is not None else None, family=family,
                frequency={k: v for k, v in fa.items() if k not in ("stability_margins", "singular_values")},
                robust=rs)
+    if anti_windup is not None:
+        doc["anti_windup"] = anti_windup
     return doc

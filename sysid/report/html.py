@@ -57,6 +57,9 @@ DOCUMENTS = tuple(s.document for s in STAGES)
 
 _PNG = b"\x89PNG\r\n\x1a\n"
 
+ANTI_WINDUP_FIGURE = "figures/time_anti_windup.png"
+"""The figure of a synthesised controller's anti-windup demonstration (analysis.json ``anti_windup``)."""
+
 _ANALYSIS_FIGURES = (
     ("figures/analysis_singular_values.png", "frequency",
      "Singular values of the closed loop from the references (r_theta, r_psi -> theta, psi) and of the controller."),
@@ -570,6 +573,11 @@ def _analysis(doc, figures):
     responses = time.get("responses") or []
     time_figs = figures.take_all((f"figures/time_{r.get('name')}.png", r.get("description") or "")
                                  for r in responses if r.get("plant") == "identified models")
+    aw = doc.get("anti_windup")
+    if aw:
+        time_figs += figures.take_all([(ANTI_WINDUP_FIGURE, "the anti-windup under saturation: wheel-angle steps "
+                                        "beyond the largest unsaturated one, with it and without it (the linear "
+                                        "controller fed the same clipped plant)")])
     # the twin's responses share their figure with the identified models' (same name)
     by_section = {}
     for name, section, caption in _ANALYSIS_FIGURES:
@@ -578,7 +586,7 @@ def _analysis(doc, figures):
             by_section.setdefault(section, []).append(f)
     return {"doc": doc, "margins": margins, "singular_values": sv, "frequency": doc.get("frequency") or {},
             "robust": doc.get("robust"), "time": time, "responses": responses, "time_figures": time_figs,
-            "figures": by_section, "family": doc.get("family")}
+            "figures": by_section, "family": doc.get("family"), "anti_windup": aw}
 
 
 # --- the page ----------------------------------------------------------------------------------------
