@@ -2,9 +2,11 @@
 
 One run (module fixture, in process): ``identify`` on one balance and the yaw log of ``data/`` with
 ``--robot nxtway_gs`` (every document: ingest, models, uncertainty, controller, analysis with the
-twin's time responses and the physical family), ``sysid validate`` on its models and, when the CLI
-has the command, a one-robot ``sysid fleet`` (fleet.json; the robot's folder is checked as
-identify's).  To keep the
+twin's time responses and the physical family), the same with ``--synthesis hinf`` (the
+synthesised controller's controller.json, analysis.json's ``anti_windup`` and
+``figures/time_anti_windup.png``; about 20 s: the ``--synthesis mu`` rows are not run, a mu design
+takes 30 s), ``sysid validate`` on its models and, when the CLI has the command, a one-robot
+``sysid fleet`` (fleet.json; the robot's folder is checked as identify's).  To keep the
 run short, the family is closed on 4 copies per spread instead of 100, the twin's runs are a few
 seconds long and the figures are not rendered (each a 1 x 1 PNG): the files and keys do not depend
 on any of that.
@@ -16,7 +18,9 @@ key, ``{a,b}`` brace expansion; numeric arrays, lists of strings and empty lists
 checks:
 
 - every key path of every JSON document the run writes matches a row of its section;
-- a row whose ``present`` is ``always`` is in every object of the run that holds its siblings;
+- a row whose ``present`` is ``always`` is in every object of the run that holds its siblings (in
+  controller.json, ``always for the cascade`` and ``always for a synthesised controller``: in the
+  documents of that kind, told by their ``preset``);
 - every file of the result folders matches a row of the "Files" table.
 """
 
@@ -38,6 +42,10 @@ ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "outputs.md"
 LOGS = [str(ROOT / "data" / "nxtway_gs_balance_seed1.csv"), str(ROOT / "data" / "nxtway_gs_yaw_seed3.csv")]
 ITEM = "[]"
+SCOPES = {"always for the cascade": "cascade", "always for a synthesised controller": "synthesis"}
+"""The ``present`` cells that are ``always`` in one kind of controller.json only, and that kind."""
+SYNTHESIS_PRESETS = ("hinf", "mu")
+"""controller.json ``preset`` of a synthesised controller (``sysid.synthesis.METHODS``)."""
 
 
 # --------------------------------------------------------------------------- the document
@@ -78,7 +86,8 @@ def segments(pattern):
 
 def parse_doc(text):
     """``(keys, files)``: document name -> list of (row text, pattern segments, always); and the
-    Files table's rows as (expanded file pattern, row text)."""
+    Files table's rows as (expanded file pattern, row text).  ``always`` is True, False (a
+    condition) or the kind of document the row is always in (a value of ``SCOPES``)."""
     keys, files = {}, []
     section, table = None, None
     for line in text.splitlines():
@@ -109,7 +118,10 @@ def parse_doc(text):
         token = re.fullmatch(r"`([^`]+)`", cells[0])
         if kind == "key":
             assert token, f"docs/outputs.md: a key row's first cell is one key path in backticks: {line!r}"
-            always = cells[present].strip().lower() == "always"
+            cell = cells[present].strip().lower()
+            assert not cell.startswith("always") or cell == "always" or cell in SCOPES, (
+                f"docs/outputs.md: 'always' is alone or one of {sorted(SCOPES)}: {line!r}")
+            always = True if cell == "always" else SCOPES.get(cell, False)
             for path in expand(token.group(1)):
                 keys.setdefault(section, []).append((line, segments(path), always))
         elif kind == "file" and token:
@@ -158,11 +170,20 @@ def undocumented(rows, paths):
     return sorted(dotted(p) for p in paths if not any(matches(pattern, p) for _, pattern, _ in rows))
 
 
-def missing_always(rows, objects):
-    """``always`` rows absent from an object that holds the row's siblings: (row path, object path)."""
+def scope(name, doc):
+    """The kind of document for the scoped ``always`` rows: a controller.json's ``"cascade"`` or
+    ``"synthesis"``; None for the other documents."""
+    if name != "controller.json":
+        return None
+    return "synthesis" if doc.get("preset") in SYNTHESIS_PRESETS else "cascade"
+
+
+def missing_always(rows, objects, kind=None):
+    """``always`` rows (and those always in documents of ``kind``) absent from an object that holds
+    the row's siblings: (row path, object path)."""
     out = []
     for _, pattern, always in rows:
-        if not always or pattern[-1] in ("*", ITEM):
+        if not (always is True or (kind is not None and always == kind)) or pattern[-1] in ("*", ITEM):
             continue
         parent, key = pattern[:-1], pattern[-1]
         for path, obj in objects:
@@ -221,15 +242,20 @@ def _has_command(name):
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    """The result folders of one identify, one validate and (when the CLI has it) a one-robot
-    fleet: ``{"identify": folder, "validate": folder, "fleet": folder}``."""
+    """The result folders of one identify, one identify --synthesis hinf, one validate and (when
+    the CLI has it) a one-robot fleet: ``{"identify": folder, "hinf": folder, "validate": folder,
+    "fleet": folder}``."""
     from sysid.cli import main
 
     base = tmp_path_factory.mktemp("docs_outputs")
-    folders = {"identify": base / "result", "validate": base / "validation"}
+    folders = {"identify": base / "result", "hinf": base / "hinf", "validate": base / "validation"}
     with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(io.StringIO()) as printed:
         _quick(mp)
         rc = main(["identify", *LOGS, "--robot", "nxtway_gs", "--out", str(folders["identify"])])
+        assert rc == 0, printed.getvalue()[-2000:]
+        # the synthesised controller (controller.json's synthesis, analysis.json's anti_windup): the
+        # default allowance and tracking; mu is not run (30 s), its D-K rows are conditional
+        rc = main(["identify", *LOGS, "--robot", "nxtway_gs", "--synthesis", "hinf", "--out", str(folders["hinf"])])
         assert rc == 0, printed.getvalue()[-2000:]
         rc = main(["validate", str(folders["identify"] / "models.json"), *LOGS, "--out", str(folders["validate"])])
         assert rc == 0, printed.getvalue()[-2000:]
@@ -271,7 +297,8 @@ def _written(run):
 
 
 def _json_documents(run):
-    """The JSON documents written: file name -> every parsed copy (the marker is JSON too)."""
+    """The JSON documents written: file name -> every parsed copy, in the order of ``run``'s folders
+    (the marker is JSON too)."""
     docs = {}
     for _, rel, path in _written(run):
         if rel.endswith(".json") or rel == ".sysid-results":
@@ -289,6 +316,14 @@ def test_the_run_writes_every_document(run):
         assert doc in names, f"the fixture's run wrote no {doc}: the test no longer covers it"
     analysis = json.loads((run["identify"] / "analysis.json").read_text())
     assert analysis["family"] is not None and analysis["robust"] is not None
+    controller = json.loads((run["hinf"] / "controller.json").read_text())
+    assert controller["preset"] == "hinf" and scope("controller.json", controller) == "synthesis"
+    assert controller["synthesis"]["yaw"] is not None and controller["synthesis"]["forward"]["dk"] is None
+    assert scope("controller.json", json.loads((run["identify"] / "controller.json").read_text())) == "cascade"
+    analysis = json.loads((run["hinf"] / "analysis.json").read_text())
+    assert analysis["anti_windup"]["scenarios"] and "anti_windup" not in json.loads(
+        (run["identify"] / "analysis.json").read_text())
+    assert (run["hinf"] / "figures" / "time_anti_windup.png").is_file()
 
 
 def test_every_written_key_is_documented(run, documented):
@@ -310,8 +345,8 @@ def test_documented_always_keys_are_written(run, documented):
     keys, _ = documented
     problems = {}
     for name, copies in _json_documents(run).items():
-        objects = [o for doc in copies for o in walk(doc)[1]]
-        gone = missing_always(keys.get(name, []), objects)
+        gone = sorted(set().union(*(missing_always(keys.get(name, []), walk(doc)[1], scope(name, doc))
+                                    for doc in copies)))
         if gone:
             problems[name] = gone
     assert not problems, ("keys documented as 'always' in docs/outputs.md but not written (mark them "
@@ -355,10 +390,41 @@ def test_the_checks_see_a_missing_row(run, documented):
     assert set(missing_always(rows, objects)) - gone_before == {"models.wheel.bic (missing in models.wheel)"}
 
 
+def test_the_checks_see_a_missing_synthesis_row(run, documented):
+    """The same for the synthesised controller: a removed row under ``synthesis`` is reported, and
+    the scoped ``always`` rows are required in their kind of controller.json only."""
+    keys, _ = documented
+    rows = keys["controller.json"]
+    hinf = json.loads((run["hinf"] / "controller.json").read_text())
+    cascade = json.loads((run["identify"] / "controller.json").read_text())
+    paths = walk(hinf)[0]
+    assert not undocumented(rows, paths)
+    without = [r for r in rows if "synthesis.{forward,yaw}.gamma_optimal" not in r[0]]
+    assert len(without) == len(rows) - 2
+    assert set(undocumented(without, paths)) == {"synthesis.forward.gamma_optimal", "synthesis.yaw.gamma_optimal"}
+    assert not missing_always(rows, walk(hinf)[1], "synthesis")
+    assert not missing_always(rows, walk(cascade)[1], "cascade")
+    # the cascade's gains are not asked of the synthesised controller, nor its synthesis of the cascade
+    assert "K_phidot (missing in the document)" in missing_always(rows, walk(hinf)[1], "cascade")
+    assert "synthesis (missing in the document)" in missing_always(rows, walk(cascade)[1], "synthesis")
+    del hinf["has_yaw"], hinf["synthesis"]["forward"]["reduction"]["rs_mu"]
+    assert set(missing_always(rows, walk(hinf)[1], "synthesis")) == {
+        "has_yaw (missing in the document)", "synthesis.forward.reduction.rs_mu (missing in synthesis.forward.reduction)"}
+
+
 def test_parser_conventions():
     assert expand("models.{tilt,wheel,yaw.*}.A") == ["models.tilt.A", "models.wheel.A", "models.yaw.*.A"]
     assert segments("files[].segments[].length") == ("files", ITEM, "segments", ITEM, "length")
     assert _cells(r"| `a` | \|W\| | x |") == ["`a`", r"\|W\|", "x"]
+    head = "## `controller.json`\n\n| key | type | unit | present | meaning |\n| --- | --- | --- | --- | --- |\n"
+    keys, _ = parse_doc(head + "| `a` | x | - | always | |\n| `b` | x | - | always for the cascade | |\n"
+                        "| `c` | x | - | always for a synthesised controller | |\n| `d` | x | - | with mu | |\n")
+    assert [r[2] for r in keys["controller.json"]] == [True, "cascade", "synthesis", False]
+    with pytest.raises(AssertionError):
+        parse_doc(head + "| `a` | x | - | always with mu | |\n")
+    from sysid.synthesis import METHODS
+
+    assert tuple(METHODS) == SYNTHESIS_PRESETS
     paths, _ = walk({"a": [1, 2], "b": [{"c": [[1.0, 2.0]], "d": ["s"]}], "e": [], "f": {"g": None}})
     assert paths == {("a",), ("b",), ("b", ITEM, "c"), ("b", ITEM, "d"), ("e",), ("f",), ("f", "g")}
     assert matches(("m", "*", "K"), ("m", "yaw", "K")) and not matches(("m", "*"), ("m", ITEM))
