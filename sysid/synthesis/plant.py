@@ -473,7 +473,8 @@ def forward_problem(models, weights, *, levels, u_limit, bandwidth, rule: Perfor
                     control.summing_junction(["u", "w_actuator"], "u_act", dt=T0, name="actuator")]
         channels += ("actuator",)
     how = {"tracking": {"signal": f"theta ({rule.tracking})", "bandwidth_rad_s": bandwidth, "numerator": num,
-                        "denominator": den, "rule": "z_e = W_e (r - theta), W_e(s) = (s/M_s + w_b)/(s + eps w_b)"},
+                        "denominator": den, "rule": f"z_e = W_e (r - {'y_theta' if rule.tracking == 'measured' else 'theta'}), "
+                                "W_e(s) = (s/M_s + w_b)/(s + eps w_b)"},
            "effort": {"u_max": u_limit, "rule": "z_u = u / u_limit"},
            "tilt_rate": {"phi_dot_max": phid_max, "rule": f"z = phi_dot / ({sigma_factor:g} sigma_phi_dot)"},
            "noise": {"theta": n_th, "theta_dot": n_thd, "phi_dot": n_phid,
@@ -547,7 +548,8 @@ def yaw_problem(models, weights, *, u_limit, bandwidth, rule: PerformanceRule):
     # the wheel-rate noise inputs v1, v2 scaled to the models' innovation std
     systems.append(_static(np.diag([n1, n2]), ["v1", "v2"], ["n_theta1_dot", "n_theta2_dot"], "noise", T0))
     how = {"tracking": {"signal": f"psi_odo ({rule.tracking})", "bandwidth_rad_s": bandwidth, "numerator": num,
-                        "denominator": den, "rule": "z_e = W_e (r - psi_odo), W_e(s) = (s/M_s + w_b)/(s + eps w_b)"},
+                        "denominator": den, "rule": f"z_e = W_e (r - {'y_psi_odo' if rule.tracking == 'measured' else 'psi_odo'}), "
+                                "W_e(s) = (s/M_s + w_b)/(s + eps w_b)"},
            "effort": {"u_max": u_limit, "rule": "z_u = u_t / u_limit"},
            "noise": {"theta1_dot": n1, "theta2_dot": n2, "psi_odo": n_psi,
                      "rule": "innovation std of the yaw motor models; psi_odo: T0 x the yaw-rate model's gains "
