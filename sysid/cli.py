@@ -991,7 +991,11 @@ def _run(parser, argv, out=None):
         try:
             # one BLAS thread, as in the workers of --jobs and a fleet's tasks: BLAS's threads sum in
             # another order, and the results must be the same bit for bit wherever they are computed
-            with threadpool_limits(limits=1, user_api="blas"):
+            # numpy's floating-point notes (an overflow in a diverging trial step of a search, a
+            # division at a pole on the unit circle) are not for the user: the summaries say what
+            # failed and why
+            with threadpool_limits(limits=1, user_api="blas"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
                 return args.func(args, out)
         finally:
             if progress is not None:

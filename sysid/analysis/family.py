@@ -154,9 +154,13 @@ class FamilyRobustness:
                  f"nominal spectral radius {self.nominal_spectral_radius:.4f}"]
         if self.mu is not None:
             m = self.mu
-            lines.append(f"  mu ({', '.join(m['channels'])} uncertain): robust margin {m['robust_margin']:.3g}; the "
-                         f"nominal robot lies within {m['nominal_weight_multiple']:.3g} times the identified "
-                         f"uncertainty ({'certified' if m['nominal_certified'] else 'not certified'} by mu)")
+            multiple, margin = m["nominal_weight_multiple"], m["robust_margin"]
+            pointwise = (" (frequency by frequency: mu is small where the robot lies farthest)"
+                         if m["nominal_certified"] and margin is not None and multiple > margin else "")
+            shown = "inf" if margin is None else f"{margin:.3g}"
+            lines.append(f"  mu ({', '.join(m['channels'])} uncertain): robust margin {shown}; the "
+                         f"nominal robot lies within {multiple:.3g} times the identified uncertainty at its worst "
+                         f"frequency, {'certified' if m['nominal_certified'] else 'not certified'} by mu{pointwise}")
         for r in self.spreads:
             line = (f"  s = {r.spread:g}: {100 * r.fraction_stable:.1f} % stable, worst spectral radius "
                     f"{r.worst_spectral_radius:.4f} (median {r.median_spectral_radius:.4f})")

@@ -380,6 +380,9 @@ class TimeAnalysis:
         s.
     options : TimeOptions
     notes : tuple of str
+    anti_windup : str
+        The controller's anti-windup: ``"conditional-integration"`` (the cascade's held
+        integrators) or ``"observer-based"`` (a synthesised controller's).
     """
 
     identified: tuple
@@ -390,6 +393,7 @@ class TimeAnalysis:
     T0: float
     options: TimeOptions
     notes: tuple = ()
+    anti_windup: str = "conditional-integration"
 
     @property
     def responses(self) -> tuple:
@@ -404,8 +408,9 @@ class TimeAnalysis:
 
     def summary(self) -> str:
         """A table of the metrics, one line per response."""
-        lines = [f"time responses at {1 / self.T0:g} Hz (duties limited to +-{self.u_limit:g}, conditional-integration "
-                 f"anti-windup; KF_psi structure '{self.yaw_structure}'):", "  " + _HEAD]
+        kf = f"; KF_psi structure '{self.yaw_structure}'" if self.anti_windup == "conditional-integration" else ""
+        lines = [f"time responses at {1 / self.T0:g} Hz (duties limited to +-{self.u_limit:g}, {self.anti_windup} "
+                 f"anti-windup{kf}):", "  " + _HEAD]
         lines += ["  " + r.summary() for r in self.responses]
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
@@ -756,8 +761,11 @@ def time_responses(cascade, *, robot: str | None = None, options: TimeOptions | 
                                 saturated=bool(peak >= sig["u_limit"]), upright=False,
                                 peak_tilt_rate=float(np.nanmax(np.abs(sig["phi_dot"]))))
         twin.append(_response(name, robot, what, t, ref, sig, u, sig["psi_hat"], u_limit, m, sig["fell_at"]))
+    from ..synthesis.controller import SynthesizedController  # (light: slycot is needed only to synthesise)
+
+    law = "observer-based" if isinstance(cascade, SynthesizedController) else "conditional-integration"
     return TimeAnalysis(tuple(identified), tuple(twin), robot, cascade.options.yaw_structure, float(u_limit), T0,
-                        opts, tuple(notes))
+                        opts, tuple(notes), law)
 
 
 # ----------------------------------------------------------------------------------------------
