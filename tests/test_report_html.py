@@ -664,3 +664,19 @@ def test_anti_windup_demonstration_in_the_time_responses(synthesized):
         assert f"{sc.overdrive:g} × ({sc.step:.3g} rad){label}{outcome}" in text, text
     assert ANTI_WINDUP_FIGURE in Page(time_section).images
     assert "Anti-windup under saturation" not in render_report(d, {})
+
+
+def test_the_design_allowance_and_whether_the_design_meets_it(synthesized):
+    # truth: controller.json's design_uncertainty (asked, achieved, the design's own robust-stability
+    # mu for it); mu >= 1 says the allowance is not met, mu < 1 that it is
+    d, _ = synthesized
+    du = d["controller.json"]["synthesis"]["derivation"]["design_uncertainty"]
+    for mu, says in ((2.5, "above 1, so the allowance is a design target the controller does not meet"),
+                     (0.8, "the controller is robustly stable for the whole allowance")):
+        ctl = copy.deepcopy(d["controller.json"])
+        ctl["synthesis"]["derivation"]["design_uncertainty"]["robust_stability_mu"] = mu
+        text = section_text(render_report({**d, "controller.json": ctl}, {}), "controller", "analysis")
+        a = du["achieved"]
+        assert (f"up to {a['delay_samples']:g} samples of extra delay with a gain within 1 ± {a['gain_spread']:g}"
+                in text), text
+        assert f"robust-stability mu for it is {mu:g}: {says}" in text
