@@ -140,6 +140,13 @@ class WindupDemonstration:
         return "\n".join(lines)
 
 
+def _peak(u, u_limit):
+    """Largest ``|u|`` over the finite samples: a diverged run's controller state overflows to NaN
+    (its duty then sat at the limit), and analysis.json holds no NaN."""
+    finite = np.isfinite(u)
+    return float(np.max(np.abs(u[finite]))) if finite.any() else float(u_limit)
+
+
 def _run(plant, controller, ref, *, u_limit, T0, t_step, step, anti_windup):
     from ..analysis.time import overshoot, settling_time, simulate_loop
 
@@ -156,7 +163,7 @@ def _run(plant, controller, ref, *, u_limit, T0, t_step, step, anti_windup):
         anti_windup=anti_windup,
         overshoot=float(overshoot(th[k], start=0.0, target=step)) if bounded else None,
         settling_time=(settling_time(t, th, t_step=t_step, target=step, size=step) if bounded else None),
-        peak_u=float(np.max(np.abs(np.concatenate((out["u1"], out["u2"]))))),
+        peak_u=_peak(np.concatenate((out["u1"], out["u2"])), u_limit),
         time_saturated=float(np.sum(sat) * T0), final_error=float((step - th[-1]) / step) if bounded else None,
         bounded=bounded, t=t, theta=th, u=u)
 
