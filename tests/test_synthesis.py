@@ -366,25 +366,63 @@ def test_design_weights_cover_the_identified_weights_and_the_allowance(case):
 
 def test_anti_windup_under_saturation(case):
     """Against the same steps with the linear controller (anti-windup off) on the same clipped identified
-    plant (windup_demonstration): every step saturates (peak |u| at the limit); measured here: on the hinf
-    design a step 2 % beyond the largest unsaturated one settles with anti-windup and diverges without;
-    on the mu design the same law does not help (it diverges where the linear controller recovers, see
-    the README); beyond 5 % both fall."""
+    plant (windup_demonstration): every step saturates (peak |u| at the limit); measured here, with the
+    searched gains (choose_anti_windup): a step 2 % beyond the largest unsaturated one settles with
+    anti-windup on both designs and both robots, no later and with no more overshoot than without
+    (without: hinf falls on both robots, mu on the Mini Segway; the NXTway's mu recovers in 6.0 s, on
+    5.97 s); 10 % beyond both fall.  controller.json records the choice, and its settling time at 1.02
+    is the demonstration's."""
     from sysid.synthesis.windup import plot_windup, windup_demonstration
 
     lim = case.hinf.options.u_limit
-    for design, helps in ((case.hinf, True), (case.mu, False)):
+    for design in (case.hinf, case.mu):
         demo = windup_demonstration(design, overdrive=(1.02, 1.1))
         assert all(r.peak_u == pytest.approx(lim) and r.time_saturated > 0 for s in demo.scenarios
                    for r in (s.on, s.off))
         first = demo.scenarios[0]
-        assert first.helps is helps
-        if helps:
-            assert first.on.bounded and first.on.settling_time < 6 and abs(first.on.final_error) < 0.02
+        assert first.helps, (design.method, first.to_dict())
+        assert first.on.bounded and first.on.settling_time < 6.5 and abs(first.on.final_error) < 0.02
+        if design.method == "hinf" or case.robot == "mini_segway":
             assert not first.off.bounded
+        else:
+            assert first.off.bounded and first.on.settling_time <= first.off.settling_time
         assert not demo.scenarios[1].on.bounded and not demo.scenarios[1].off.bounded
-        assert json.loads(json.dumps(demo.to_dict()))["scenarios"][0]["anti_windup_helps"] is helps
+        assert json.loads(json.dumps(demo.to_dict()))["scenarios"][0]["anti_windup_helps"] is True
+        rec = json.loads(json.dumps(design.to_dict()))["synthesis"]
+        aw = rec["forward"]["anti_windup"]
+        assert rec["yaw"]["anti_windup"]["chosen"] == aw["chosen"] and aw["overdrive"][0] == 1.02
+        assert aw["chosen"]["settling_time_s"][0] == pytest.approx(first.on.settling_time, abs=1.5 * design.T0)
+        assert aw["chosen"]["not_bounded"][0] is False and aw["linear_controller"]["not_bounded"][0] is (
+            not first.off.bounded)
     fig = plot_windup(demo)
     assert len(fig.axes) == 2 and len(fig.axes[0].lines) >= 3
     with pytest.raises(InputError, match="overdrive"):
         windup_demonstration(case.hinf, overdrive=(0.9,))
+
+
+def test_dual_lqr_gain_resets_only_the_stabilising_mode(case):
+    """The former rule's cause, measured: the dual-LQR gain (Q = I, R = 1e-4 C C') moves only the forward
+    part's unstable mode (its output weight |C v| ~1e4) and leaves every other eigenvalue of A in A - L C,
+    the wheel-angle integrator (1 - 3e-6) included; on the NXTway's mu design a 2 % overdrive then falls with
+    it where the linear controller recovers.  The search's single-mode placement moves exactly one mode."""
+    from sysid.synthesis.controller import _mode_gain, _mode_groups, _observer_gain
+    from sysid.synthesis.windup import windup_demonstration
+
+    s = case.mu
+    f = s.forward
+    L = _observer_gain(f.A, f.C)
+    ev, evo = np.linalg.eigvals(f.A), np.linalg.eigvals(f.A - L @ f.C)
+    unstable = np.abs(ev) >= 1 + 1e-6
+    assert unstable.sum() == 1 and np.abs(evo).min() < 1e-3  # the unstable mode, moved to ~0
+    kept = ev[~unstable]
+    assert np.abs(kept).max() > 0.999  # the integrator stays
+    assert all(np.abs(evo - z).min() < 1e-6 for z in kept)
+    lam, Vs = _mode_groups(f.A)[0]
+    moved = np.linalg.eigvals(f.A - np.outer(_mode_gain(f.A, f.C, Vs, lam, 0.5 * lam), f.C[0]))
+    assert np.abs(moved - 0.5 * lam).min() < 1e-6
+    assert all(np.abs(moved - z).min() < 1e-6 for z in ev if abs(z - lam) > 1e-9)
+    if case.robot == "nxtway_gs":
+        old = replace(s, forward=replace(f, L=L), yaw=replace(s.yaw, part=replace(
+            s.yaw.part, L=_observer_gain(s.yaw.part.A, s.yaw.part.C))))
+        first = windup_demonstration(old, overdrive=(1.02,)).scenarios[0]
+        assert not first.on.bounded and first.off.bounded

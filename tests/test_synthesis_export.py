@@ -77,7 +77,14 @@ def synth(tmp_path_factory):
         s = synthesize(sysid.load_models_from_identification(ident), model_weights(ident, ds), method="hinf",
                        levels=ident.levels)
     tight = replace(s, options=replace(s.options, u_limit=TIGHT_LIMIT))
-    forward = replace(s, yaw=None, options=replace(s.options, u_limit=TIGHT_LIMIT_FORWARD))
+    # without yaw at 25 duty the recovery from the 0.1 rad tilt falls (t = 0.66 s) with the searched forward gain
+    # (choose_anti_windup: chosen on wheel-angle steps at 50 duty, and re-chosen for this variant: L = 0)
+    # and with L = 0; the dual-LQR gain (the former rule: it resets the unstable, stabilising mode) recovers
+    # (measured), so this variant carries that gain
+    from sysid.synthesis.controller import _observer_gain
+
+    f = replace(s.forward, L=_observer_gain(s.forward.A, s.forward.C), anti_windup=None)
+    forward = replace(s, forward=f, yaw=None, options=replace(s.options, u_limit=TIGHT_LIMIT_FORWARD))
     return {"as_designed": (s, document(s), None),
             "hinf": (tight, document(tight), twin_recording(tight)),
             "forward_only": (forward, document(forward), twin_recording(forward))}

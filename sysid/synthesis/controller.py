@@ -27,10 +27,22 @@ robust-performance mu peak on the D-K grid exceed the full-order controller's by
 Anti-windup: observer-based (Astrom and Rundqwist): each part runs
 ``x+ = A x + B y + L (v_applied - v)``, ``v = C x + D y`` its output (``u`` or ``u_t``) and
 ``v_applied`` what reached the motors after the limit (``u = (u1 + u2)/2``, ``u_t = (u2 - u1)/2``
-of the clipped duties).  ``L`` makes ``A - L C`` stable: the dual LQR gain
-(:func:`sysid.design.dlqr` on ``(A', C')`` with ``Q = I``, ``R = 1e-4 C C'``), so that while a duty is
-saturated the controller's state follows the applied duty instead of winding up.  Unsaturated,
-``v_applied = v`` and the controller is exactly :meth:`SynthesizedController.state_space`.
+of the clipped duties).  While a duty is saturated the part runs ``A - L C``.  ``L`` is chosen per
+design by :func:`choose_anti_windup` (rule :data:`AW_RULE`, recorded in controller.json as
+``synthesis.forward.anti_windup`` and ``synthesis.yaw.anti_windup``): a small search over ``L = 0``, the
+dual-LQR gain and single-mode placements, on the identified models with the duties clipped, keeping only
+gains no worse than the linear controller.  Unsaturated, ``v_applied = v`` and the controller is exactly
+:meth:`SynthesizedController.state_space` whatever ``L``.
+
+Why not the dual-LQR gain alone (the former rule, ``dlqr`` on ``(A', C')``, ``Q = I``, ``R = 1e-4 C C'``):
+the reduced forward parts carry one unstable mode whose output weight ``|C v|`` is ~1e4 (the tilt
+stabilisation: 1.19 for hinf, 1.027 for mu on the NXTway) against 0.01-1 for the others; the dual LQR puts
+the whole correction into that mode (to ~1e-4) and leaves every other one, the wheel-angle integrator
+(1 - 3e-6) included, where it was (any R >> 1e-12 C C' gives the same).  Resetting the stabilising mode
+while saturated made the NXTway's mu loop fall at 2 % beyond the largest unsaturated step where the linear
+controller recovers; on hinf the forward correction did nothing (L = 0 gives the same run) and the help came
+from the yaw part, whose only slow mode is its integrator (the duties clip at different instants: u_t winds
+up while both are at the limit).
 """
 
 from __future__ import annotations
@@ -46,13 +58,23 @@ from .hinf import HinfResult, hinf_norm, lft
 from .plant import (FORWARD_MEASUREMENTS, DesignUncertainty, PerformanceRule, Problem, actuator_weight,
                     forward_problem, yaw_odometry, yaw_problem)
 
-__all__ = ["METHODS", "ALLOWANCE_FORMS", "ANTI_WINDUP", "SynthesisPart", "YawPart", "SynthesizedController", "SynthesizedRuntime",
+__all__ = ["METHODS", "ALLOWANCE_FORMS", "ANTI_WINDUP", "ANTI_WINDUP_GAINS", "choose_anti_windup", "SynthesisPart", "YawPart", "SynthesizedController", "SynthesizedRuntime",
            "synthesize"]
 
 METHODS = ("hinf", "mu")
 ALLOWANCE_FORMS = ("max", "channel")
 ANTI_WINDUP = ("observer-based (Astrom-Rundqwist): x+ = A x + B y + L (v_applied - v) for each part, v = u or "
-               "u_t, v_applied from the clipped duties; A - L C stable (dual LQR, Q = I, R = 1e-4 C C')")
+               "u_t, v_applied from the clipped duties; L per part chosen by a search on the identified models "
+               "(synthesis.forward.anti_windup, synthesis.yaw.anti_windup)")
+ANTI_WINDUP_GAINS = ("search", "dual_lqr")
+AW_RULE = ("candidates per part: L = 0, the dual-LQR gain (Q = I, R = 1e-4 C C') and each stable controller mode "
+           "moved alone to 0.9, 0.5 or 0 times its eigenvalue (the others left in place); every forward x yaw pair "
+           "run on the identified models with the duties clipped, wheel-angle steps of 1.02 and 1.05 x the largest "
+           "unsaturated one (20 s, as the anti-windup demonstration); eligible: the pairs no worse than the linear "
+           "controller (L = 0) on any step (bounded where it is, settled no later, no more overshoot), so L = 0 always "
+           "is; chosen among them: the fewest runs not bounded, then the least sum of 2 % settling times (a run not "
+           "bounded or not settled counts its length), then the least overshoot, then the least mean squared error "
+           "((r - theta)/step)^2; the first listed on ties (L = 0 first)")
 _YAW_MODELS = ("theta1_u1", "theta2_u2", "psi")
 
 
@@ -73,6 +95,8 @@ class SynthesisPart:
         The D-K iteration (``"mu"``).
     reduction : dict
         Orders and the mu and norm of both controllers on the generalised plant.
+    anti_windup : dict or None
+        How ``L`` was chosen (:func:`choose_anti_windup`; None: the dual-LQR gain, not searched).
     """
 
     problem: Problem = field(repr=False)
@@ -84,6 +108,7 @@ class SynthesisPart:
     L: np.ndarray = field(repr=False)
     dk: DKResult | None = field(repr=False)
     reduction: dict
+    anti_windup: dict | None = None
 
     @property
     def order(self) -> int:
@@ -98,7 +123,7 @@ class SynthesisPart:
                 "achieved_norm_frequency_rad_s": f.achieved_frequency, "full_order": f.order, "order": self.order,
                 "reduction": self.reduction, "dk": self.dk.to_dict() if self.dk is not None else None,
                 "A": self.A.tolist(), "B": self.B.tolist(), "C": self.C.tolist(), "D": self.D.tolist(),
-                "L": self.L.tolist()}
+                "L": self.L.tolist(), "anti_windup": self.anti_windup}
 
 
 @dataclass(frozen=True)
@@ -402,7 +427,8 @@ def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: flo
                rule: PerformanceRule | None = None, reduce: bool = True, reduction_tolerance: float = 0.05,
                min_order: int = 1, dscale_order: int = 2, max_iter: int = 6,
                gamma_factor: float = 1.1, delay_allowance: float = 2.0, gain_allowance: float = 0.4,
-               allowance_order: int = 3, allowance_form: str = "max") -> SynthesizedController:
+               allowance_order: int = 3, allowance_form: str = "max",
+               anti_windup: str = "search") -> SynthesizedController:
     """Synthesise an H-infinity or mu controller from the identified models and their uncertainty weights.
 
     Parameters
@@ -448,6 +474,9 @@ def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: flo
         channel at the duty beside the identified channels (:func:`~sysid.synthesis.plant.actuator_weight`;
         SB10AD finds no controller for it with the tilt channel, SB10DD does, badly conditioned).
         With both allowances 0 the identified weights alone are used.
+    anti_windup : {"search", "dual_lqr"}
+        How each part's anti-windup gain ``L`` is chosen: ``"search"`` (default; :func:`choose_anti_windup`,
+        about 1-2 s) or the dual-LQR gain (the former rule; ``SynthesisPart.anti_windup`` None).
 
     Returns
     -------
@@ -471,6 +500,7 @@ def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: flo
 
     check_choice("method", method, METHODS)
     check_choice("allowance_form", allowance_form, ALLOWANCE_FORMS)
+    check_choice("anti_windup", anti_windup, ANTI_WINDUP_GAINS)
     design = DesignUncertainty(delay_allowance, gain_allowance, allowance_order)
     rule = rule or PerformanceRule()
     if not 0 <= reduction_tolerance < 1:
@@ -527,4 +557,170 @@ def synthesize(models: dict, weights, *, method: str, levels: dict, u_limit: flo
                         "the tilt and motor channels' weights; 'channel': a separate channel at the duty); when "
                         "no controller exists, the allowance is scaled by 1/2, 1/4, 0 in turn"),
                "robust_stability_mu": forward.reduction.get("rs_mu")}}
-    return SynthesizedController(fp.T0, method, o, models, forward, yaw, rule, how)
+    design = SynthesizedController(fp.T0, method, o, models, forward, yaw, rule, how)
+    return choose_anti_windup(design) if anti_windup == "search" else design
+
+
+# ---------------------------------------------------------------------------------------------- anti-windup gain
+
+AW_FACTORS = (0.9, 0.5, 0.0)
+AW_OVERDRIVE = (1.02, 1.05)
+AW_SECONDS = 20.0
+AW_T_STEP = 0.5
+
+
+def _mode_groups(A):
+    """The controller's modes with ``|lambda| < 1``, each real one alone and each complex pair together:
+    ``(lambda, V)`` with ``V`` a real basis (``n x k``) of the mode's invariant subspace."""
+    lam, V = np.linalg.eig(A)
+    groups = []
+    for i in np.argsort(-np.abs(lam), kind="stable"):
+        if abs(lam[i]) >= 1 or lam[i].imag < -1e-12 * max(1.0, abs(lam[i])):
+            continue
+        v = V[:, i]
+        if abs(lam[i].imag) > 1e-12 * max(1.0, abs(lam[i])):
+            groups.append((complex(lam[i]), np.column_stack((v.real, v.imag))))
+        else:
+            groups.append((complex(lam[i].real), np.real(v)[:, None]))
+    return groups
+
+
+def _mode_gain(A, C, Vs, lam, z):
+    """``L`` (``n``) moving the mode ``lam`` (real basis ``Vs`` of its invariant subspace) of ``A - L C`` to ``z``
+    (``z``'s conjugate too for a pair) and leaving every other eigenvalue of ``A`` where it is (``L`` in the
+    mode's subspace, which the other modes' left eigenvectors annihilate)."""
+    W = np.linalg.pinv(Vs)
+    As, Cs = W @ A @ Vs, C @ Vs
+    if Vs.shape[1] == 1:
+        return (Vs[:, 0] * (lam.real - z.real) / Cs[0, 0])
+    # 2x2: Ackermann, char poly of A_s - L_s C_s = (s - z)(s - conj z)
+    a1, a0 = -2 * z.real, abs(z) ** 2
+    obs = np.vstack((Cs, Cs @ As))
+    phi = As @ As + a1 * As + a0 * np.eye(2)
+    return Vs @ (phi @ np.linalg.solve(obs, np.array([0.0, 1.0])))
+
+
+def _aw_candidates(part):
+    """The candidate gains of one part: ``L = 0``, the dual-LQR gain and each stable mode moved alone to
+    ``factor x lambda`` (:data:`AW_FACTORS`)."""
+    n = part.order
+    cands = [({"kind": "none"}, np.zeros(n)), ({"kind": "dual_lqr"}, _observer_gain(part.A, part.C)[:, 0])]
+    for lam, Vs in _mode_groups(part.A):
+        for fac in AW_FACTORS:
+            z = fac * lam
+            try:
+                L = _mode_gain(part.A, part.C, Vs, lam, z)
+            except np.linalg.LinAlgError:
+                continue
+            if not np.all(np.isfinite(L)):
+                continue
+            cands.append(({"kind": "mode", "pole": [lam.real, lam.imag], "moved_to": [z.real, z.imag],
+                           "factor": fac}, np.real(L)))
+    return cands
+
+
+def _aw_costs(design, Lf, Ly, *, overdrive=AW_OVERDRIVE, seconds=AW_SECONDS, t_step=AW_T_STEP):
+    """The saturated wheel-angle steps of :func:`sysid.synthesis.windup.windup_demonstration` (same plant,
+    steps, clipping and bounded-ness rule), for ``K`` candidate gains at once (``Lf`` ``(K, n_f)``, ``Ly``
+    ``(K, n_y)``).  Per candidate and step (arrays ``(K, len(overdrive))``): not bounded; the 2 % settling time
+    (the run's length after the step when not bounded or not settled); the overshoot and the mean squared error
+    ``((r - theta) / step)^2`` after the step (0 when not bounded)."""
+    from ..analysis.time import PLANT_SIGNALS, identified_plant, simulate_loop
+
+    T0, lim = design.T0, float(design.options.u_limit)
+    plant = identified_plant(design.models, thetadot_plant=getattr(design.options, "thetadot_plant", "motor"))
+    n = int(round(seconds / T0))
+    k0 = int(round(t_step / T0))
+    ref = np.zeros((n, 2))
+    ref[k0:, 0] = 1.0
+    unit = simulate_loop(plant, design.controller(saturate=False), ref, u_limit=None)
+    s_lin = lim / float(np.max(np.abs(np.concatenate((unit["u1"], unit["u2"])))))
+    Ap, Bp = np.asarray(plant.A), np.asarray(plant.B)
+    Cp = np.zeros((len(PLANT_SIGNALS), Ap.shape[0]))
+    for i, s in enumerate(plant.output_labels):
+        Cp[PLANT_SIGNALS.index(s)] = plant.C[i]
+    rt = design.controller()
+    f, K = design.forward, Lf.shape[0]
+    yw = design.yaw
+    tail = n - int(round(1.0 / T0))
+    diverged, settle, over, cost = [], [], [], []
+    horizon = (n - k0) * T0
+    for od in overdrive:
+        step = od * s_lin
+        x = np.zeros((K, Ap.shape[0]))
+        xf = np.zeros((K, f.order))
+        if yw is not None:
+            xo, xy = np.zeros((K, yw.odometry.nstates)), np.zeros((K, yw.part.order))
+        dead, sat_tail, ise = np.zeros(K, bool), np.zeros(K, bool), np.zeros(K)
+        last_out, peak = np.full(K, -1), np.zeros(K)
+        with np.errstate(all="ignore"):
+            for k in range(n):
+                y = x @ Cp.T
+                r = step if k >= k0 else 0.0
+                meas = np.column_stack((np.full(K, r), np.zeros(K), y[:, :6]))
+                yf = meas[:, rt._fi]
+                u = xf @ f.C[0] + yf @ f.D[0]
+                if yw is not None:
+                    yy = np.column_stack((meas[:, rt._ri], xo[:, -1]))
+                    ut = xy @ yw.part.C[0] + yy @ yw.part.D[0]
+                else:
+                    ut = 0.0
+                u1, u2 = np.clip(u - ut, -lim, lim), np.clip(u + ut, -lim, lim)
+                xf = xf @ f.A.T + yf @ f.B.T + Lf * (0.5 * (u1 + u2) - u)[:, None]
+                if yw is not None:
+                    xo = xo @ yw.odometry.A.T + meas[:, rt._oi] @ yw.odometry.B.T
+                    xy = xy @ yw.part.A.T + yy @ yw.part.B.T + Ly * (0.5 * (u2 - u1) - ut)[:, None]
+                x = x @ Ap.T + np.column_stack((u1, u2)) @ Bp.T
+                e = (step - y[:, 0]) / step if k >= k0 else y[:, 0] / step
+                bad = ~np.isfinite(y).all(axis=1) | (np.abs(e) > 3)
+                dead |= bad
+                if k >= tail:
+                    sat_tail |= np.maximum(np.abs(u1), np.abs(u2)) >= lim * (1 - 1e-12)
+                if k >= k0:
+                    ise += np.where(dead, 0.0, e * e)
+                    last_out = np.where(np.abs(e) > 0.02, k - k0, last_out)
+                    peak = np.maximum(peak, np.where(dead, 0.0, -e))
+                if dead.any():  # keep the fallen runs finite
+                    x[dead], xf[dead] = 0.0, 0.0
+                    if yw is not None:
+                        xo[dead], xy[dead] = 0.0, 0.0
+        out = dead | sat_tail
+        diverged.append(out)
+        settled = ~out & (last_out < n - 1 - k0)
+        settle.append(np.where(settled, (last_out + 1) * T0, horizon))
+        over.append(np.where(out, 0.0, peak))
+        cost.append(np.where(out, 0.0, ise / (n - k0)))
+    return tuple(np.column_stack(v) for v in (diverged, settle, over, cost))
+
+
+def choose_anti_windup(design):
+    """The anti-windup gains of ``design``'s parts, chosen by a small search (module docstring): every pair of
+    a forward candidate and a yaw candidate (:func:`_aw_candidates`), ranked by the saturated steps of
+    :func:`_aw_costs` (fewest not bounded, then the least error; the first listed on ties, ``L = 0`` first).
+    Returns ``design`` with the chosen ``L`` and each part's record (``SynthesisPart.anti_windup``)."""
+    fc = _aw_candidates(design.forward)
+    yc = _aw_candidates(design.yaw.part) if design.yaw is not None else [({"kind": "none"}, np.zeros(0))]
+    pairs = [(i, j) for i in range(len(fc)) for j in range(len(yc))]
+    Lf = np.array([fc[i][1] for i, _ in pairs]).reshape(len(pairs), design.forward.order)
+    Ly = np.array([yc[j][1] for _, j in pairs]).reshape(len(pairs), -1)
+    div, settle, over, cost = _aw_costs(design, Lf, Ly)
+    linear = 0  # (none, none): the linear controller
+    # no worse than the linear controller on any step: bounded where it is, settled no later, no more overshoot
+    ok = np.all((~div | div[linear]) & (settle <= settle[linear] + 1e-9)
+                & ((over <= over[linear] + 1e-9) | div[linear]), axis=1)
+    rank = np.lexsort((cost.sum(1), over.sum(1), settle.sum(1), div.sum(1), ~ok))
+    best = int(rank[0])
+    old = pairs.index((1, 1 if design.yaw is not None else 0))
+
+    def rec(idx):
+        return {"not_bounded": div[idx].astype(bool).tolist(), "settling_time_s": settle[idx].tolist(),
+                "overshoot": over[idx].tolist(), "mean_squared_error": cost[idx].tolist()}
+
+    search = {"rule": AW_RULE, "overdrive": list(AW_OVERDRIVE), "seconds": AW_SECONDS, "candidates": len(pairs),
+              "chosen": rec(best), "linear_controller": rec(linear), "dual_lqr": rec(old)}
+    i, j = pairs[best]
+    fwd = replace(design.forward, L=Lf[best][:, None], anti_windup={**search, "gain": fc[i][0]})
+    yaw = design.yaw
+    if yaw is not None:
+        yaw = replace(yaw, part=replace(yaw.part, L=Ly[best][:, None], anti_windup={**search, "gain": yc[j][0]}))
+    return replace(design, forward=fwd, yaw=yaw)
