@@ -373,9 +373,13 @@ def _poles_note(entry):
         m = PolynomialModel.from_dict(entry)
     except (InputError, TypeError, ValueError):
         return None, None
-    p, z = abs(m.poles()), abs(m.zeros())
+    poles = m.poles()
+    p, z = abs(poles), abs(m.zeros())
+    outside = poles[p > 1 + _ON_CIRCLE]
     return m, {"largest": float(max(p)) if len(p) else None,
                "unstable": int(sum(p > 1 + _ON_CIRCLE)), "on_circle": int(sum(abs(p - 1) <= _ON_CIRCLE)),
+               # an inverted pendulum's open-loop pole is real (z > 1); complex ones are something else
+               "unstable_real": int(sum((abs(outside.imag) < 1e-9) & (outside.real > 0))),
                "zeros_on_or_outside": int(sum(z >= 1 - _ON_CIRCLE)),
                "fixed_zero_at_one": list(entry.get("fixed_factor_B") or []) == [1.0, -1.0]}
 
