@@ -639,7 +639,8 @@ def _check_design_options(args):
     synthesis = getattr(args, "synthesis", None)
     tuning = [f"--{k.replace('_', '-')}" for k in _SYNTHESIS_TUNING if getattr(args, k, None) is not None]
     if tuning and not synthesis:
-        raise InputError(f"{' and '.join(tuning)} tune the --synthesis design: they go with --synthesis hinf|mu")
+        verb, pronoun = ("tunes", "it goes") if len(tuning) == 1 else ("tune", "they go")
+        raise InputError(f"{' and '.join(tuning)} {verb} the --synthesis design: {pronoun} with --synthesis hinf|mu")
     if synthesis and getattr(args, "no_design", False):
         raise InputError(f"--synthesis {synthesis} designs the controller: it cannot go with --no-design")
     if synthesis and getattr(args, "no_uncertainty", False):

@@ -196,7 +196,7 @@ def test_synthesis_options_reach_the_design(full_run, tmp_path, capsys):
     asked = s["derivation"]["design_uncertainty"]["asked"]
     assert (asked["delay_samples"], asked["gain_spread"]) == (1.0, 0.2) and s["rule"]["tracking"] == "true"
     assert main(["design", str(out / "models.json"), "--tracking", "true", "--out", str(tmp_path / "x")]) == 2
-    assert "go with --synthesis" in capsys.readouterr().err and not (tmp_path / "x").exists()
+    assert "--tracking tunes the --synthesis design: it goes with --synthesis" in capsys.readouterr().err and not (tmp_path / "x").exists()
 
 
 def test_design_without_balance_models(yaw_run, tmp_path, capsys):
