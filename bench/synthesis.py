@@ -21,7 +21,6 @@ import time
 import warnings
 from pathlib import Path
 
-import numpy as np
 
 import sysid
 from sysid.analysis import analysis_loop, robust_stability
@@ -35,6 +34,16 @@ from sysid.synthesis import synthesize, windup_demonstration
 from sysid.weights import model_weights
 
 DATA = Path(__file__).resolve().parent.parent / "data"
+
+
+def twin_logs(robot, folder):
+    """The robot's simulated logs of the comparison (60 s balance, 30 s yaw, sample link faults, seeds
+    21 and 22, as tests/test_synthesis.py), written into ``folder``: their paths."""
+    folder = Path(folder)
+    return [simulate(ExperimentConfig(experiment="balance", seconds=60, robot=robot, link=SAMPLE_FAULTS),
+                     seed=21).write(folder / "balance.csv"),
+            simulate(ExperimentConfig(experiment="yaw", seconds=30, robot=robot, link=SAMPLE_FAULTS),
+                     seed=22).write(folder / "yaw.csv")]
 
 
 def _identify(paths):
@@ -90,10 +99,7 @@ def main(argv=None):
         for robot in ("nxtway_gs", "mini_segway"):
             d = Path(tmp) / robot
             d.mkdir()
-            logs = [simulate(ExperimentConfig(experiment="balance", seconds=60, robot=robot, link=SAMPLE_FAULTS),
-                             seed=21).write(d / "balance.csv"),
-                    simulate(ExperimentConfig(experiment="yaw", seconds=30, robot=robot, link=SAMPLE_FAULTS),
-                             seed=22).write(d / "yaw.csv")]
+            logs = twin_logs(robot, d)
             cases.append((f"{robot} (simulated)", logs, robot))
         # the sample logs are of the nxtway_gs: closed on its twin too
         cases[0] = (cases[0][0], cases[0][1], "nxtway_gs")

@@ -12,24 +12,17 @@ from __future__ import annotations
 import argparse
 import tempfile
 import warnings
-from pathlib import Path
-
 import sysid
 from sysid.analysis.family import family_robustness
 from sysid.design import design_cascade
 from sysid.identify import identify
-from sysid.sim import SAMPLE_FAULTS, ExperimentConfig, simulate
 from sysid.synthesis import synthesize
 from sysid.weights import model_weights
+from synthesis import twin_logs  # (bench/synthesis.py: this script's folder is on the path)
 
 
 def designs(robot):
-    d = Path(tempfile.mkdtemp())
-    logs = [simulate(ExperimentConfig(experiment="balance", seconds=60, robot=robot, link=SAMPLE_FAULTS),
-                     seed=21).write(d / "balance.csv"),
-            simulate(ExperimentConfig(experiment="yaw", seconds=30, robot=robot, link=SAMPLE_FAULTS),
-                     seed=22).write(d / "yaw.csv")]
-    ds = sysid.read_logs(logs)
+    ds = sysid.read_logs(twin_logs(robot, tempfile.mkdtemp()))
     ident = identify(ds)
     models = sysid.load_models_from_identification(ident)
     w = model_weights(ident, ds)
