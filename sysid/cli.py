@@ -284,17 +284,18 @@ def _cmd_inspect(args, out):
     return 0
 
 
-def _number(*, low, high, low_open=False):
-    """argparse type: a finite number in [low, high] (``low`` excluded with ``low_open``)."""
+def _number(*, low, high, low_open=False, high_open=False):
+    """argparse type: a finite number in [low, high] (``low`` excluded with ``low_open``, ``high``
+    with ``high_open``)."""
     def convert(text):
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        ok = np.isfinite(v) and (v > low if low_open else v >= low) and v <= high
+        ok = np.isfinite(v) and (v > low if low_open else v >= low) and (v < high if high_open else v <= high)
         if not ok:
-            raise argparse.ArgumentTypeError(
-                f"expected a finite number {'>' if low_open else '>='} {low:g} and <= {high:g}, got {text!r}")
+            raise argparse.ArgumentTypeError(f"expected a finite number {'>' if low_open else '>='} {low:g} and "
+                                             f"{'<' if high_open else '<='} {high:g}, got {text!r}")
         return v
     return convert
 
@@ -302,14 +303,7 @@ def _number(*, low, high, low_open=False):
 _SECONDS = _number(low=0.0, high=1e6)
 _POSITIVE = _number(low=0.0, high=1e12, low_open=True)
 _TS = _number(low=1e-6, high=10.0)  # 1 MHz to 0.1 Hz: what a robot's DSP streams
-
-
-def _GAIN_ALLOWANCE(text):
-    """argparse type of --gain-allowance: a number in [0, 1)."""
-    v = _number(low=0.0, high=1.0)(text)
-    if v >= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0 and below 1, got {text!r}")
-    return v
+_GAIN_ALLOWANCE = _number(low=0.0, high=1.0, high_open=True)  # a relative gain spread, below 1
 
 
 def _delay(text):

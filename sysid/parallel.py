@@ -131,10 +131,10 @@ class ProcessMap:
 
     The items go to the workers in order; while this process waits for the next result in order,
     it takes the last item that no worker has started and runs it itself, so that ``jobs``
-    processes work (as ``make -j``) and only ``jobs - 1`` are started.  Until the first worker has
-    started (imported its modules), a map runs its items here, lazily and in order, and hands the
-    rest over once one has.  The results are those of the serial map whoever computed them: the
-    same function on the same item.
+    processes work (as ``make -j``) and only ``jobs - 1`` are started.  A worker is handed its
+    first item once it has started (imported its modules); until one has, this process runs the
+    items in order.  The results are those of the serial map whoever computed them: the same
+    function on the same item.
 
     Parameters
     ----------
@@ -179,23 +179,7 @@ class ProcessMap:
         return any(f.done() for f in self._started)
 
     def __call__(self, fn, items):
-        items = list(items)
-        if not self._ready():
-            return self._while_starting(fn, items)
-        return self._submitted(fn, items)
-
-    def _submitted(self, fn, items):
-        return _Shared(self._executor, self.jobs - 1, fn, items).results()
-
-    def _while_starting(self, fn, items):
-        """While no worker is ready (the first seconds: their imports) the items are run here, one
-        by one in order, and the rest are handed to the workers once one is: an item queued to a
-        worker still importing could neither be run here nor taken back."""
-        for k, item in enumerate(items):
-            if self._ready():
-                yield from self._submitted(fn, items[k:])
-                return
-            yield _unwrap(_guarded(fn, item))
+        return _Shared(self._executor, self._started, fn, list(items)).results()
 
     def close(self):
         """End the workers, at once.  Whatever one still runs was given up by its map (a map's
@@ -216,20 +200,22 @@ class ProcessMap:
 
 class _Shared:
     """One map's items shared between the workers and this process: each worker is handed the
-    first item not yet taken, one at a time (the next when its last one is done, from the
-    executor's thread), and this process, while it waits for the next result in order, takes
-    the last one (as ``make -j``).  Only as many items as workers are ever queued: an item in
-    the executor's queue can no longer be taken back, so a long one queued behind another would
-    wait for it while this process could have run it."""
+    first item not yet taken, one at a time (the first once it has started, ``started``: its
+    start-up future; the next when its last one is done, from the executor's thread), and this
+    process, while it waits for the next result in order, takes the last one (as ``make -j``),
+    or the next in order while no worker has started.  Only as many items as workers are ever
+    queued: an item in the executor's queue can no longer be taken back, so a long one queued
+    behind another, or to a worker still importing, would wait while this process could have
+    run it."""
 
-    def __init__(self, executor, workers, fn, items):
+    def __init__(self, executor, started, fn, items):
         self._executor, self._fn, self._items = executor, fn, items
         self._pending = collections.deque(range(len(items)))  # not taken by anyone yet
         self._futures = {}
         self._lock = threading.Lock()
         self._closed = False
-        for _ in range(workers):
-            self._feed()
+        for f in started:  # (at once for a worker that has started)
+            f.add_done_callback(self._feed)
 
     def _feed(self, _done=None):
         with self._lock:
