@@ -2,13 +2,18 @@
 
 Every error caused by the user's input (a log, a schema, an option, an
 array) subclasses :class:`InputError`, itself a :class:`ValueError`, so a
-caller can catch bad input apart from failures of the computation.  The CLI
-maps :class:`InputError` to exit code 2 and anything else to exit code 1.
+caller can catch bad input apart from failures of the computation.  A numerical
+problem that the models pose (a Riccati equation with no stabilising solution,
+a realisation too ill-conditioned to solve on) is a :class:`NumericalError`, an
+:class:`ArithmeticError`: not the user's input, but not a bug either; its
+message names the model, the mode and what to try.  The CLI maps
+:class:`InputError` to exit code 2 and anything else (NumericalError included)
+to exit code 1.
 """
 
 from __future__ import annotations
 
-__all__ = ["InputError", "LogFormatError", "SchemaError", "DataError", "OptionError"]
+__all__ = ["InputError", "LogFormatError", "SchemaError", "DataError", "OptionError", "NumericalError"]
 
 
 class InputError(ValueError):
@@ -56,6 +61,25 @@ class DataError(InputError):
 
 class OptionError(InputError, TypeError):
     """An option has an invalid value (lists the valid choices)."""
+
+
+class NumericalError(ArithmeticError):
+    """A numerical problem posed by the models cannot be solved reliably.
+
+    Parameters
+    ----------
+    message : str
+        What failed, in terms of the models (which loop, which mode, what to try).
+    problem : str, optional
+        The problem that failed (e.g. ``"LQR_phidot"``).
+    details : dict, optional
+        Numbers behind the message (mode frequencies and moduli, residuals, solvers tried).
+    """
+
+    def __init__(self, message, *, problem=None, details=None):
+        self.problem = problem
+        self.details = dict(details or {})
+        super().__init__(message)
 
 
 def check_choice(name, value, choices):
