@@ -64,13 +64,14 @@ _EXPORTS = {
     "SchemaError": ".errors",
     "DataError": ".errors",
     "OptionError": ".errors",
+    "NumericalError": ".errors",
 }
 
 __all__ = list(_EXPORTS)
 
 if TYPE_CHECKING:  # what static tools see: the eager imports
     from .data import Dataset, IOData, LogData, Segment
-    from .errors import DataError, InputError, LogFormatError, OptionError, SchemaError
+    from .errors import DataError, InputError, LogFormatError, NumericalError, OptionError, SchemaError
     from .estimate import PEMOptions, PEMResult, PolySpec, ProcessResult, armax, arx, bj, oe, pem, process_model
     from .design import CascadeOptions, design_cascade
     from .identify import IdentifyOptions, identify, validate_models

@@ -431,10 +431,23 @@ class _Rendering:
 def _cmd_identify(args, out):
     check_out_dir(args.out)
     _check_design_options(args)
+    notes = []
     with _work_map(args, *IDENTIFY_PRELOAD) as args.work_map:
-        files = _identify_files(args, out)
+        files = _identify_files(args, out, notes=notes)
     _write(args.out, files, out, progress=getattr(args, "on_progress", None))
-    return 0
+    return _stage_failures(notes, "identify")
+
+
+def _stage_failures(notes, command):
+    """Exit status of a command whose stages asked for did not all run: one line on stderr per stage
+    that failed (its note, ``"stage: why"``), and 1; 0 when every stage ran.  The documents of the
+    stages that ran are written before (the report says which stage failed and why)."""
+    for note in notes:
+        stage, _, why = note.partition(": ")
+        if why.startswith("skipped (") and why.endswith(")"):
+            why = why[len("skipped ("):-1] + "; --no-design identifies without designing"
+        print(f"{command}: {stage} failed: {why}", file=sys.stderr)
+    return 1 if notes else 0
 
 
 def _identify_files(args, out, *, notes=None):
@@ -457,12 +470,18 @@ def _identify_files(args, out, *, notes=None):
         rendering.add_units(*_model_figure_tasks(args, ident, dataset))
     weights = None
     if ident.fitted and not args.no_uncertainty:
-        weights = model_weights(ident, dataset, options=_uncertainty_options(args),
-                                map=getattr(args, "work_map", None), progress=progress)
-        print("", file=out)
-        print(weights.summary(), file=out)
-        files["uncertainty.json"] = weights.to_dict()
-        rendering.add_units(*_uncertainty_figure_tasks(args, weights))
+        try:
+            weights = model_weights(ident, dataset, options=_uncertainty_options(args),
+                                    map=getattr(args, "work_map", None), progress=progress)
+        except (ArithmeticError, np.linalg.LinAlgError) as exc:  # reported; the design goes on without weights
+            note = f"uncertainty: not possible with these models ({type(exc).__name__}: {exc})"
+            print(f"\n{note}", file=out)
+            notes.append(note)
+        else:
+            print("", file=out)
+            print(weights.summary(), file=out)
+            files["uncertainty.json"] = weights.to_dict()
+            rendering.add_units(*_uncertainty_figure_tasks(args, weights))
     comparison = None
     if not args.no_design:
         models = load_models_from_identification(ident)
@@ -512,7 +531,7 @@ def _report_stages(args, files, notes):
     stages = {}
     for note in notes or ():
         stage, _, why = note.partition(": ")
-        if stage in ("design", "analysis"):
+        if stage in ("uncertainty", "design", "analysis"):
             stages[stage] = why
     if args.no_uncertainty:
         stages["uncertainty"] = "skipped (--no-uncertainty)"
@@ -541,7 +560,7 @@ def _analysis_into(cas, weights, args, files, out, *, notes=None):
             # the synthesised controller's anti-windup shown under saturation (the cascade's held
             # integrators are in its time responses already)
             aw = windup_demonstration(cas) if isinstance(cas, SynthesizedController) else None
-    except (InputError, np.linalg.LinAlgError) as exc:  # an analysis that fails is reported, not fatal
+    except (InputError, ArithmeticError, np.linalg.LinAlgError) as exc:  # reported; identify then exits 1
         note = f"analysis: not possible for this design ({type(exc).__name__}: {exc})"
         print(f"\n{note}", file=out)
         if notes is not None:
@@ -675,7 +694,7 @@ def _design(models, levels, args, weights, *, synthesis=None):
 
 def _design_into(models, levels, args, files, out, *, notes=None, weights=None):
     """Run the design (the cascade, or the --synthesis controller); a design that cannot be made is
-    reported (also in ``notes``, a list), not fatal for identify."""
+    reported (also in ``notes``, a list): identify writes what the other stages made, then exits 1."""
     print("", file=out)
     note = None
     synthesis = getattr(args, "synthesis", None)
@@ -713,10 +732,10 @@ def _cmd_design(args, out):
         except (OSError, ValueError, UnicodeDecodeError) as exc:
             raise InputError(f"{path}: --synthesis needs the uncertainty weights identify wrote beside "
                              f"models.json ({type(exc).__name__}: {exc})") from None
-    files = {}
-    _design_into(models, levels, args, files, out, weights=weights)
+    files, notes = {}, []
+    _design_into(models, levels, args, files, out, weights=weights, notes=notes)
     if not files:
-        return 1
+        return _stage_failures(notes, "sysid design")
     _write(args.out, files, out, mode="update")
     return 0
 

@@ -51,3 +51,38 @@ def changed_document(doc, path, value):
     else:
         node[path[-1]] = value
     return d
+
+
+def dare_gain_tolerance(A, B, Q, R, solutions, *, safety=10.0):
+    """Relative tolerance on an LQR gain ``K`` of ``DARE(A, B, Q, R)`` from the solutions' own errors.
+
+    Two correct solvers agree on ``K`` only as well as each solution ``P`` is accurate.  The
+    error of ``P`` is estimated by one Newton step: with its residual ``Res(P)`` and
+    ``Ac = A - B K(P)``, the correction solves ``dP = Ac' dP Ac + Res(P)``, and the gain's is
+    ``dK = (R + B'PB)^-1 B' dP Ac``.  The tolerance is ``safety`` times the largest relative
+    ``|dK|`` of the solutions compared: large where the problem is ill-conditioned (a slow
+    closed-loop mode makes the Stein equation nearly singular), tiny where it is not.  A fixed
+    ``rtol`` is a test on the last bits of round-off (issue 22: it passed on one BLAS kernel and
+    failed on another).
+    """
+    from scipy import linalg
+
+    from sysid.lti.riccati import riccati_residual
+
+    A, B, Q, R = (np.atleast_2d(np.asarray(x, float)) for x in (A, B, Q, R))
+    Q, R = 0.5 * (Q + Q.T), 0.5 * (R + R.T)
+    worst = 0.0
+    for P in solutions:
+        P = 0.5 * (P + P.T)
+        S = R + B.T @ P @ B
+        K = np.linalg.solve(S, B.T @ P @ A)
+        Ac = A - B @ K
+        dP = linalg.solve_discrete_lyapunov(Ac.T, riccati_residual(A, B, Q, R, P))
+        dK = np.linalg.solve(S, B.T @ dP @ Ac)
+        worst = max(worst, float(np.abs(dK).max() / np.abs(K).max()))
+    return max(safety * worst, 1e-12)
+
+
+def kf_gain(A, C, Qw, Rv, P):
+    """Current-estimate Kalman gain ``P C' (C P C' + Rv)^-1`` of an a-priori covariance ``P``."""
+    return P @ C.T @ np.linalg.inv(C @ P @ C.T + Rv)

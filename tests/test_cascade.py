@@ -17,6 +17,7 @@ import sysid
 from sysid.design import CONTROLLER_INPUTS, CascadeOptions, DerivedRule, YawFilter, design_cascade, forward_plant
 from sysid.design.frequency import loop_grid
 from sysid.io.output import to_jsonable
+from helpers import dare_gain_tolerance, kf_gain
 from truths import ARMAX_A, ARMAX_B, ARMAX_C, BJ_B, BJ_C, BJ_D, BJ_F
 
 TS = 0.005
@@ -224,9 +225,24 @@ def test_no_design_without_the_models_a_preset_needs():
 
 
 def current_estimate_gain(A, C, Qw, Rv):
-    """KF gain of form (10) from python-control's predictor design: L = P C' (C P C' + Rv)^-1."""
+    """KF gain of form (10) from python-control's predictor design, and its a-priori covariance P."""
     _, P, _ = control.dlqe(A, np.eye(len(A)), C, Qw, Rv)
-    return P @ C.T @ np.linalg.inv(C @ P @ C.T + Rv)
+    return kf_gain(A, C, Qw, Rv, P), P
+
+
+def assert_same_lqr(K_ours, P_ours, A, B, Q, R, **dlqr_options):
+    """Our LQR gain equals python-control's to the accuracy the Riccati equation determines it."""
+    K, P, _ = control.dlqr(A, B, Q, R, **dlqr_options)
+    tol = dare_gain_tolerance(A, B, Q, R, [P_ours, P])
+    np.testing.assert_allclose(K_ours, K, rtol=tol, atol=tol * np.abs(K).max())
+
+
+def assert_same_kf(L_ours, A, C, Qw, Rv, P_ours):
+    """Our current-estimate KF gain equals python-control's, to the dual Riccati equation's accuracy."""
+    Qw, Rv = 0.5 * (Qw + Qw.T), np.atleast_2d(Rv)
+    L, P = current_estimate_gain(A, C, Qw, Rv)
+    tol = dare_gain_tolerance(A.T, C.T, Qw, Rv, [P_ours, P])
+    np.testing.assert_allclose(L_ours, L, rtol=tol, atol=tol * np.abs(L).max())
 
 
 def test_gains_equal_an_independent_design(cascade):
@@ -238,35 +254,33 @@ def test_gains_equal_an_independent_design(cascade):
         Bbar = np.vstack(([[0.0]], t.B))
         Q = np.diag(np.r_[o.q_phidot_integral, np.zeros(n)])
         Q[1:, 1:] = o.q_phidot_output * (t.C.T @ t.C)
-        K, _, _ = control.dlqr(Abar, Bbar, Q, o.r_phidot)
-        np.testing.assert_allclose(np.c_[[[-t.K_i]], t.K], K, rtol=1e-7)
+        Q = 0.5 * (Q + Q.T)
+        assert_same_lqr(np.c_[[[-t.K_i]], t.K], t.servo.lqr.P, Abar, Bbar, Q, np.array([[o.r_phidot]]))
         assert t.K_r == 0
     else:
-        K, _, _ = control.dlqr(t.A, t.B, o.q_phidot_output * (t.C.T @ t.C), o.r_phidot)
-        np.testing.assert_allclose(t.K, K, rtol=1e-7)
+        Q = o.q_phidot_output * (t.C.T @ t.C)
+        assert_same_lqr(t.K, t.servo.lqr.P, t.A, t.B, 0.5 * (Q + Q.T), np.array([[o.r_phidot]]))
         assert t.K_i == 0
         # the reference gain makes the peak gain of r_phidot -> phi_dot one
         w = loop_grid(TS)
         mag = control.ss(t.A - t.B @ t.K, t.B, t.C, 0, TS).frequency_response(w).magnitude.ravel()
         assert t.K_r == pytest.approx(1 / mag.max(), rel=1e-9)
-    np.testing.assert_allclose(t.L, current_estimate_gain(t.A, t.C, t.J @ t.J.T, o.kf_phidot_rv), rtol=1e-7)
+    assert_same_kf(t.L, t.A, t.C, t.J @ t.J.T, o.kf_phidot_rv, t.servo.kf.D)
     # LQR_thetadot (15)-(18): integral state on theta_dot, on the plant it was designed on
     m = plant.order
     Abar = np.block([[np.ones((1, 1)), -TS * plant.C], [np.zeros((m, 1)), plant.A]])
     Bbar = np.vstack(([[0.0]], plant.B))
     Q = np.zeros((m + 1, m + 1))
     Q[0, 0], Q[1:, 1:] = o.q_thetadot_integral, o.q_thetadot_output * (plant.C.T @ plant.C)
-    # python-control's scipy path: with slycot installed its default solver (SB02OD) differs by up to
-    # 13 % on the slow mode of this ill-conditioned DARE (closed-loop pole 0.99999996; both residuals ~1e-9)
-    K, _, _ = control.dlqr(Abar, Bbar, Q, o.r_thetadot, method="scipy")
-    np.testing.assert_allclose(np.c_[[[-cascade.K_thetadot_i]], cascade.K_thetadot], K, rtol=1e-6)
-    np.testing.assert_allclose(cascade.K_KF_thetadot,
-                               current_estimate_gain(plant.A, plant.C, plant.J @ plant.J.T, o.kf_thetadot_rv),
-                               rtol=1e-6, atol=1e-9 * np.abs(cascade.K_KF_thetadot).max())
+    assert_same_lqr(np.c_[[[-cascade.K_thetadot_i]], cascade.K_thetadot], cascade.thetadot_loop.lqr.P, Abar, Bbar,
+                    0.5 * (Q + Q.T), np.array([[o.r_thetadot]]), method="scipy")
+    assert_same_kf(cascade.K_KF_thetadot, plant.A, plant.C, plant.J @ plant.J.T, o.kf_thetadot_rv,
+                   cascade.thetadot_loop.kf.D)
     # KF_psi (22)-(25): bias random walk and the wheel-rate noise through the yaw models
     y = cascade.yaw
     Qw = np.diag([(o.bias_b * TS) ** 2, y.B[1, 0] ** 2 * o.D_theta, y.B[2, 1] ** 2 * o.D_theta])
-    np.testing.assert_allclose(y.L, current_estimate_gain(y.A, y.C, Qw, o.kf_psi_rv), rtol=1e-7)
+    L, _ = current_estimate_gain(y.A, y.C, Qw, o.kf_psi_rv)
+    np.testing.assert_allclose(y.L, L, rtol=1e-7)  # a well-conditioned 3-state filter
     ap = np.exp(-TS / 0.0119)
     np.testing.assert_allclose(np.diag(y.A), [1.0, ap, ap], rtol=1e-12)
     np.testing.assert_allclose([y.B[1, 0], y.B[2, 1]], [-0.2004 * (1 - ap), 0.2009 * (1 - ap)], rtol=1e-12)
@@ -281,9 +295,10 @@ def test_loop_poles_are_the_regulator_and_the_estimator_poles(cascade):
                          np.linalg.eigvals((np.eye(len(Akf)) - sv.L @ Ckf) @ Akf)]
         d = np.abs(np.subtract.outer(sv.poles, expected))
         rows, cols = linear_sum_assignment(d)
-        # a cluster of k poles at 0 (delay states, deadbeat modes) moves by round-off^(1/k)
+        # a cluster of k poles at 0 (delay states, deadbeat modes) moves by round-off^(1/k) (1e-3 for
+        # k = 3 with gains of 1e3: a bound there tests round-off); those stay in the cluster
         far = np.abs(expected[cols]) > 0.05
-        assert d[rows, cols][far].max() < 1e-6 and d[rows, cols].max() < 1e-3
+        assert d[rows, cols][far].max() < 1e-6 and np.abs(sv.poles[rows][~far]).max() < 0.05
         assert np.abs(expected).max() < 1, np.abs(expected).max()
 
 
@@ -363,7 +378,10 @@ def test_paper_preset_reproduces_the_paper_orders():
     assert cas.thetadot_plant.order == 8 and cas.thetadot_plant.kind == "bj"
     assert cas.tilt.A.shape[0] + cas.thetadot_plant.order == 17
     full = design_cascade(FORWARD, options=CascadeOptions(wheel_order=None))
-    assert full.thetadot_plant.order == 2 + 10
+    # 2 + 10 states, less those whose Hankel singular value is below 1e-9 of the largest (reported)
+    rec = full.thetadot_plant.realization_record
+    assert full.thetadot_plant.order + rec.removed == 2 + 10 and rec.removed <= 1
+    assert rec.smallest_hsv_kept > rec.tolerance
 
 
 def test_loop_gains_satisfy_their_riccati_equations(cascade):

@@ -88,7 +88,7 @@ def test_current_estimate_kalman_filter_equations_11_12():
     # python-control's one-step predictor has the same covariance and the gain A L
     L_pred, P, _ = control.dlqe(tilt.A, np.eye(9), tilt.C, Qw, 1e-5)
     np.testing.assert_allclose(kf.D, P, rtol=1e-7, atol=1e-9 * np.abs(P).max())
-    np.testing.assert_allclose(kf.predictor_gain(tilt.A), L_pred, rtol=1e-7)
+    np.testing.assert_allclose(kf.predictor_gain(tilt.A), L_pred, rtol=1e-7, atol=1e-12 * np.abs(L_pred).max())
 
 
 def simulate_tilt_loop(loop, r, n, *, A=None, B=None, C=None, K_r=0.0, measured=False):
@@ -153,7 +153,8 @@ def test_integral_state_on_a_plant_with_a_zero_at_one_has_no_riccati_solution():
 
     B = np.convolve(ARMAX_B, [1.0, -1.0])  # B(q) (1 - q^-1)
     t = realize(sysid.PolynomialModel(A=ARMAX_A, B=B, C=ARMAX_C, Ts=TS, noise_variance=0.01))
-    with pytest.raises(sysid.InputError, match="Riccati"):
+    # a numerical problem the model poses (not the user's input): the message names the mode at z = 1
+    with pytest.raises(sysid.NumericalError, match=r"Riccati.*z = 1 \(\|z\| = 1\.00000.*controllability"):
         lqg_servo(t.A, t.B, t.C, t.J, TS, integral=True, q_integral=4000.0, q_output=2.0, r=3.0, kf_rv=1e-5)
     sv = lqg_servo(t.A, t.B, t.C, t.J, TS, integral=False, q_output=2.0, r=3.0, kf_rv=1e-5)
     assert sv.stable

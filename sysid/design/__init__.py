@@ -24,7 +24,7 @@ from .loops import Loops, ThetadotPlant, design_loops
 from .options import PAPER, YAW_STRUCTURES, CascadeOptions
 from .presets import PRESETS, Derived, DerivedRule, derived_options
 from .realize import Realization, realize, realize_process
-from .reduce import ReducedModel, balanced_reduction, hankel_singular_values
+from ..lti.reduce import ReducedModel, balanced_reduction, hankel_singular_values
 from .riccati import KalmanFilter, LQRGain, dlqr, kalman_current
 from .servo import Servo, lqg_servo
 from .tilt import TiltLoop, design_tilt_loop

@@ -120,6 +120,21 @@ class Cascade:
             out["KF_psi"] = self.yaw.poles()
         return out
 
+    def conditioning(self) -> dict:
+        """Per loop, how close to the edge its design is (controller.json ``conditioning``,
+        :meth:`~sysid.design.servo.Servo.conditioning`): the Riccati solutions (solver, relative
+        residual), the realisation designed on (states, what was removed below which Hankel
+        singular value, the eigenvector condition number) and the feedback's peak gain in
+        physical units."""
+        unit = "duty (u)"
+        out = {"phidot_loop": self.tilt.servo.conditioning(self.T0, realization=self.tilt.realization_record,
+                                                           units=("rad/s of phi_dot", unit)),
+               "thetadot_loop": self.thetadot_loop.conditioning(self.T0, realization=self.thetadot_plant.realization_record,
+                                                                units=("rad/s of theta_dot", "rad/s of r_phidot"))}
+        if self.yaw is not None and self.yaw.kf_solution is not None:
+            out["KF_psi"] = {"kf": self.yaw.kf_solution.to_dict()}
+        return out
+
     def thetadot_bandwidth(self) -> float:
         """-3 dB bandwidth (rad/s) of the designed theta_dot loop, ``r_thetadot -> theta_dot``."""
         sv = self.thetadot_loop
@@ -194,6 +209,7 @@ class Cascade:
                             "inputs": list(CONTROLLER_INPUTS), "outputs": list(CONTROLLER_OUTPUTS),
                             "states": list(ctl.state_names), "valid": "while no saturation is active"},
             "closed_loop_poles_max_modulus": {k: float(np.abs(v).max()) for k, v in self.closed_loop_poles().items()},
+            "conditioning": self.conditioning(),
             "nominal_forward_loop_max_pole_modulus": self.nominal_loop.spectral_radius,
         }
 

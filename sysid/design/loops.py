@@ -18,9 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..lti.minimal import MinimalPart, minimal_part
 from .options import CascadeOptions
 from .realize import realize, realize_process
-from .reduce import balanced_reduction, hankel_singular_values
+from ..lti.reduce import balanced_reduction, hankel_singular_values
 from .servo import Servo, lqg_servo
 from .tilt import TiltLoop, design_tilt_loop
 
@@ -45,6 +46,7 @@ class ThetadotPlant:
     B: np.ndarray
     C: np.ndarray
     J: np.ndarray
+    realization_record: MinimalPart | None = None  # what was removed to make it minimal
 
     @property
     def description(self) -> str:
@@ -101,7 +103,9 @@ def thetadot_plant(models: dict, tilt: TiltLoop, o: CascadeOptions) -> ThetadotP
         noise = Bm * np.sqrt(o.kf_thetadot_qw)  # process noise of variance kf_thetadot_qw at the duty
     plant = control.series(first, second)
     J = np.vstack((np.zeros((first.nstates, 1)), noise))  # the noise drives the second system alone
-    return ThetadotPlant(o.thetadot_plant, plant.A, plant.B, plant.C, J)
+    mp = minimal_part(plant.A, np.hstack((plant.B, J)), plant.C, Ts=T0, controls=1,
+                      what=f"the theta_dot plant ({_DESCRIPTIONS[o.thetadot_plant]})")
+    return ThetadotPlant(o.thetadot_plant, mp.A, mp.B[:, :1], mp.C, mp.B[:, 1:], mp)
 
 
 def _minimal_part(A, B, C, D, Ts, *, rtol=1e-7):
@@ -140,7 +144,9 @@ def design_loops(models: dict, o: CascadeOptions, T0: float | None = None) -> Lo
     tilt = design_tilt_loop(tilt_m, o)
     plant = thetadot_plant(models, tilt, o)
     sv = lqg_servo(plant.A, plant.B, plant.C, plant.J, T0, integral=True, q_integral=o.q_thetadot_integral,
-                   q_output=o.q_thetadot_output, r=o.r_thetadot, kf_rv=o.kf_thetadot_rv, integrate=o.integrate)
+                   q_output=o.q_thetadot_output, r=o.r_thetadot, kf_rv=o.kf_thetadot_rv, integrate=o.integrate,
+                   names=(f"LQR_thetadot on the theta_dot plant ({plant.description})",
+                          f"KF_thetadot on the theta_dot plant ({plant.description})"))
     if not sv.stable:
         raise InputError("LQR_thetadot + KF_thetadot do not stabilise the theta_dot plant (15)")
     return Loops(tilt, plant, sv)

@@ -3,7 +3,9 @@
 The one home of both Riccati designs in the package: the cascade's loops
 (:mod:`sysid.design.servo`), the simulator's own stabiliser (:mod:`sysid.sim.controller`) and the
 controllers of the exact-structure data generators (:mod:`sysid.sim.generators`) all use
-:func:`dlqr` and :func:`kalman_current` (``scipy.linalg.solve_discrete_are``).
+:func:`dlqr` and :func:`kalman_current`, which solve with :func:`sysid.lti.solve_dare` (scaled,
+a chain of solvers, Newton refinement, the residual and the closed loop checked; its record is
+``solution``).
 """
 
 from __future__ import annotations
@@ -11,9 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg
 
-from ..errors import InputError
+from ..lti.riccati import DareSolution, riccati_residual, solve_dare
 
 __all__ = ["LQRGain", "dlqr", "KalmanFilter", "kalman_current"]
 
@@ -25,30 +26,40 @@ class LQRGain:
     K: np.ndarray
     P: np.ndarray
     poles: np.ndarray
+    solution: DareSolution | None = None  # which solver, the residual, the attempts
 
     def riccati_residual(self, A, B, Q, R):
         """Left-hand side of (8): ``A'PA - P - A'PB (R + B'PB)^-1 B'PA + Q`` (zero at the solution)."""
-        P = self.P
-        return A.T @ P @ A - P - A.T @ P @ B @ np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A) + Q
+        return riccati_residual(*(np.atleast_2d(np.asarray(x, float)) for x in (A, B, Q, R)), self.P)
 
 
-def dlqr(A, B, Q, R):
+def _symmetric(M):
+    M = np.atleast_2d(np.asarray(M, float))
+    return 0.5 * (M + M.T)
+
+
+def dlqr(A, B, Q, R, *, problem="the LQR", Ts=None):
     """Discrete LQR gain ``K = (R + B'PB)^-1 B'PA`` (eq. (7), with the inverse the text omits).
+
+    ``Q`` and ``R`` are symmetrised (a product ``q C'C`` is symmetric only up to round-off).
+
+    Parameters
+    ----------
+    problem : str
+        What is designed, for a failure's message (e.g. ``"LQR_phidot on the tilt model"``).
+    Ts : float, optional
+        Sampling period, s (mode frequencies in that message).
 
     Raises
     ------
-    InputError
-        When the Riccati equation has no stabilising solution (e.g. an unstable mode that ``B``
-        cannot reach, or one that ``Q`` does not see on the unit circle).
+    NumericalError
+        When no stabilising solution of the Riccati equation can be found and checked (e.g. an
+        unstable mode that ``B`` nearly cannot reach, or one near the unit circle that ``Q``
+        nearly does not see); the message names the modes.
     """
     A, B = np.atleast_2d(A), np.atleast_2d(B)
-    Q, R = np.atleast_2d(Q), np.atleast_2d(R)
-    try:
-        P = linalg.solve_discrete_are(A, B, Q, R)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise InputError(f"the LQR Riccati equation has no stabilising solution ({exc})") from None
-    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-    return LQRGain(K, P, np.linalg.eigvals(A - B @ K))
+    sol = solve_dare(A, B, _symmetric(Q), _symmetric(R), problem=problem, Ts=Ts)
+    return LQRGain(sol.K, sol.P, sol.poles, sol)
 
 
 @dataclass(frozen=True)
@@ -70,6 +81,7 @@ class KalmanFilter:
     L: np.ndarray
     D: np.ndarray
     De: np.ndarray
+    solution: DareSolution | None = None  # the dual Riccati equation's record
 
     def predictor_gain(self, A):
         """Gain ``A L`` of the same filter in one-step predictor form.
@@ -87,7 +99,7 @@ class KalmanFilter:
         return r11, r12
 
 
-def kalman_current(A, C, Qw, Rv):
+def kalman_current(A, C, Qw, Rv, *, problem="the Kalman filter", Ts=None):
     """Steady-state Kalman filter in current-estimate form for process noise ``Qw = J Dv J'``.
 
     Parameters
@@ -95,16 +107,22 @@ def kalman_current(A, C, Qw, Rv):
     A : ndarray (n, n)
     C : ndarray (p, n)
     Qw : ndarray (n, n)
+        Symmetrised (``J J'`` is symmetric only up to round-off).
     Rv : float or ndarray (p, p)
         Measurement-noise covariance (the paper: 1e-5 for the tilt rate).
+    problem, Ts
+        As for :func:`dlqr`.
+
+    Raises
+    ------
+    NumericalError
+        When the dual Riccati equation has no checked stabilising solution.
     """
-    A, C, Qw = np.atleast_2d(A), np.atleast_2d(C), np.atleast_2d(Qw)
-    Rv = np.atleast_2d(Rv)
-    try:
-        D = linalg.solve_discrete_are(A.T, C.T, Qw, Rv)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise InputError(f"the Kalman filter Riccati equation has no stabilising solution ({exc})") from None
+    A, C = np.atleast_2d(A), np.atleast_2d(C)
+    Qw, Rv = _symmetric(Qw), _symmetric(Rv)
+    sol = solve_dare(A.T, C.T, Qw, Rv, problem=problem, Ts=Ts)
+    D = sol.P
     S = C @ D @ C.T + Rv
-    L = D @ C.T @ np.linalg.inv(S)
-    De = D - L @ C @ D
-    return KalmanFilter(L, D, De)
+    L = np.linalg.solve(S, C @ D).T  # D C' S^-1 (S and D symmetric)
+    De = 0.5 * ((D - L @ C @ D) + (D - L @ C @ D).T)
+    return KalmanFilter(L, D, De, sol)

@@ -38,7 +38,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError, check_choice
-from .frequency import peak_gain
+from ..lti.modes import eigenvector_condition
+from .frequency import loop_grid, peak_gain, ss_freqresp
 from .riccati import KalmanFilter, LQRGain, dlqr, kalman_current
 
 __all__ = ["Servo", "lqg_servo", "INTEGRATE"]
@@ -93,11 +94,49 @@ class Servo:
     def stable(self) -> bool:
         return bool(np.abs(self.poles).max() < 1)
 
+    def feedback_peak_gain(self, Ts) -> float:
+        """Peak gain (on :func:`~sysid.design.frequency.loop_grid`) of the loop's observer-based
+        feedback from the measured ``y`` to ``w`` (``w = -K x_hat``, integral state left out), in
+        units of ``w`` per unit of ``y``: a gain that does not depend on the realisation's coordinates.
+
+        With ``x_hat = x_bar + L (y - C x_bar)`` and ``x_bar+ = A x_hat + B w``:
+        ``x_bar+ = (A - BK)(I - LC) x_bar + (A - BK) L y``, ``w = -K (I - LC) x_bar - K L y``.
+        """
+        A, C = self.kf_problem[0], self.kf_problem[1]
+        n = A.shape[0]
+        B = self.lqr_problem[1][-n:]
+        ABK = A - B @ self.K
+        ILC = np.eye(n) - self.L @ C
+        w = loop_grid(Ts)
+        return float(np.abs(ss_freqresp(ABK @ ILC, ABK @ self.L, -self.K @ ILC, -(self.K @ self.L)[0, 0], w,
+                                        Ts)).max())
+
+    def conditioning(self, Ts, *, realization=None, units=("y", "w")) -> dict:
+        """How close to the edge the loop's design is (controller.json ``conditioning``): the
+        Riccati solutions' records (solver, relative residual, attempts), the realisation's
+        eigenvector condition number and what :func:`sysid.lti.minimal_part` removed, and the
+        feedback's peak gain in physical units (:meth:`feedback_peak_gain`)."""
+        A = self.kf_problem[0]
+        out = {"realization": {**(realization.to_dict() if realization is not None else {"states": int(A.shape[0])}),
+                               "eigenvector_condition": eigenvector_condition(A)},
+               "lqr": self.lqr.solution.to_dict() if self.lqr is not None and self.lqr.solution else None,
+               "kf": self.kf.solution.to_dict() if self.kf is not None and self.kf.solution else None,
+               "state_feedback_norm": float(np.linalg.norm(self.K, 2)),
+               "feedback_peak_gain": {"value": self.feedback_peak_gain(Ts), "unit": f"{units[1]} per {units[0]}"}}
+        return out
+
 
 INTEGRATE = ("estimate", "measurement")
 
 
-def lqg_servo(A, B, C, J, T0, *, integral, q_output, r, kf_rv, q_integral=0.0, Dv=1.0, integrate="estimate"):
+def _gram(C):
+    """``C'C``, symmetric by construction (a matrix product is symmetric only up to round-off)."""
+    G = C.T @ C
+    return 0.5 * (G + G.T)
+
+
+def lqg_servo(A, B, C, J, T0, *, integral, q_output, r, kf_rv, q_integral=0.0, Dv=1.0, integrate="estimate",
+              names=("LQR", "KF")):
     """Design one loop (see the module docstring for the two forms).
 
     Parameters
@@ -117,6 +156,9 @@ def lqg_servo(A, B, C, J, T0, *, integral, q_output, r, kf_rv, q_integral=0.0, D
         Variance of ``v``.
     integrate : {"estimate", "measurement"}
         What the integral state integrates: ``r - C x_hat`` (the paper) or ``r - y``.
+    names : (str, str)
+        The LQR's and the filter's names in a failure's message (e.g. ``("LQR_phidot on the tilt
+        model u -> phi_dot", "KF_phidot ...")``).
 
     Returns
     -------
@@ -124,8 +166,8 @@ def lqg_servo(A, B, C, J, T0, *, integral, q_output, r, kf_rv, q_integral=0.0, D
 
     Raises
     ------
-    InputError
-        When a Riccati equation has no stabilising solution.
+    NumericalError
+        When a Riccati equation has no checked stabilising solution (the message names the modes).
     """
     check_choice("integrate", integrate, INTEGRATE)
     A, B, C, J = (np.atleast_2d(np.asarray(x, float)) for x in (A, B, C, J))
@@ -136,20 +178,21 @@ def lqg_servo(A, B, C, J, T0, *, integral, q_output, r, kf_rv, q_integral=0.0, D
         Bbar = np.vstack((np.zeros((1, 1)), B))
         Q = np.zeros((n + 1, n + 1))
         Q[0, 0] = q_integral
-        Q[1:, 1:] = q_output * C.T @ C
-        g = dlqr(Abar, Bbar, Q, R)
+        Q[1:, 1:] = q_output * _gram(C)
+        g = dlqr(Abar, Bbar, Q, R, problem=names[0], Ts=T0)
         problem = (Abar, Bbar, Q, R)
         K_i, K, K_r = -g.K[0, 0], g.K[:, 1:], 0.0
     else:
-        g = dlqr(A, B, q_output * C.T @ C, R)
-        problem = (A, B, q_output * C.T @ C, R)
+        Q = q_output * _gram(C)
+        g = dlqr(A, B, Q, R, problem=names[0], Ts=T0)
+        problem = (A, B, Q, R)
         K, K_i = g.K, 0.0
         peak = peak_gain(A - B @ K, B, C, T0)  # state feedback and filter separate: r -> y is this
         if not peak > 0:
             raise InputError("the loop has no gain from the reference to the output (C (zI - A + BK)^-1 B = 0)")
         K_r = 1.0 / peak
-    kf_problem = (A, C, J @ J.T * Dv, np.atleast_2d(kf_rv))
-    kf = kalman_current(*kf_problem)
+    kf_problem = (A, C, Dv * _gram(J.T), np.atleast_2d(kf_rv))
+    kf = kalman_current(*kf_problem, problem=names[1], Ts=T0)
     L = kf.L
     LCA = L @ C @ A
     core = np.block([[A, -B @ K], [LCA, A - B @ K - LCA]])

@@ -35,10 +35,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..lti.minimal import MinimalPart, minimal_part
 from .frequency import error_band_grid, ss_freqresp
 from .options import PAPER, CascadeOptions
 from .realize import realize
-from .reduce import ReducedModel, balanced_reduction
+from ..lti.reduce import ReducedModel, balanced_reduction
 from .servo import Servo, lqg_servo
 
 __all__ = ["TiltLoop", "design_tilt_loop"]
@@ -60,6 +61,9 @@ class TiltLoop:
         Largest relative error of (14) against (13) below ``error_band`` rad/s.
     error_band : float
     T0 : float
+    realization_record : MinimalPart or None
+        The minimal realisation designed on and what was removed to get it
+        (:func:`sysid.lti.minimal_part`).
 
     The gains and the closed loop (13) are those of ``servo``: ``K``, ``K_i`` (``u = K_i x_i - K
     x_hat``, or ``u = K_r r_phidot - K x_hat`` without integral action), ``K_r``, ``L``
@@ -76,6 +80,7 @@ class TiltLoop:
     reduction_error: float
     error_band: float
     T0: float
+    realization_record: MinimalPart | None = None
 
     K = property(lambda self: self.servo.K)
     K_i = property(lambda self: self.servo.K_i)
@@ -127,14 +132,17 @@ def design_tilt_loop(tilt_model, options: CascadeOptions = PAPER, *, error_band:
     if o.tilt_order is not None and o.tilt_order < A.shape[0]:
         red = balanced_reduction(A, np.hstack((B, J)), C, np.zeros((1, 2)), o.tilt_order, Ts=T0, method="truncate")
         A, B, C, J = red.A, red.B[:, :1], red.C, red.B[:, 1:]
+    mp = minimal_part(A, np.hstack((B, J)), C, Ts=T0, controls=1, what="the tilt model (u -> phi_dot)")
+    A, B, C, J = mp.A, mp.B[:, :1], mp.C, mp.B[:, 1:]
     sv = lqg_servo(A, B, C, J, T0, integral=o.phidot_integral, q_integral=o.q_phidot_integral,
-                   q_output=o.q_phidot_output, r=o.r_phidot, kf_rv=o.kf_phidot_rv, Dv=1.0, integrate=o.integrate)
+                   q_output=o.q_phidot_output, r=o.r_phidot, kf_rv=o.kf_phidot_rv, Dv=1.0, integrate=o.integrate,
+                   names=("LQR_phidot on the tilt model (u -> phi_dot)", "KF_phidot on the tilt model (u -> phi_dot)"))
     if not sv.stable:
         raise InputError("LQR_phidot + KF_phidot do not stabilise the tilt model: check the model and weights")
     red = balanced_reduction(sv.A_cl, sv.G_cl, sv.C_y, np.zeros((1, 1)), o.reduced_order, Ts=T0, method="matchdc")
     band = error_band or 0.1 * np.pi / T0
     err = reduction_error(sv.A_cl, sv.G_cl, sv.C_y, red, T0, band)
-    return TiltLoop(A, B, C, J, sv, red, err, float(band), T0)
+    return TiltLoop(A, B, C, J, sv, red, err, float(band), T0, mp)
 
 
 def reduction_error(A, B, C, red: ReducedModel, T0: float, band: float) -> float:

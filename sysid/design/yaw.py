@@ -50,7 +50,7 @@ next angle innovation) and the odometry row ``g = (r/b)[-1, 1]``::
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -92,6 +92,7 @@ class YawFilter:
     structure: str = "paper"
     odometry_gain: np.ndarray | None = None
     angle_gain: np.ndarray | None = None
+    kf_solution: object = field(default=None, compare=False, repr=False)  # the Riccati record (sysid.lti)
 
     BIAS = 0  # the entry the controller subtracts from the gyro (the bias estimate; with odometry, c)
 
@@ -156,9 +157,9 @@ def design_yaw_filter(psi_model, T0: float, opts: CascadeOptions) -> YawFilter:
         B[1 + i, i] = Bi[1]
     C = np.ones((1, 1 + nu))
     Qw = np.diag([(opts.bias_b * T0) ** 2] + [B[1 + i, i] ** 2 * opts.D_theta for i in range(nu)])
-    kf = kalman_current(A, C, Qw, opts.kf_psi_rv)
+    kf = kalman_current(A, C, Qw, opts.kf_psi_rv, problem="KF_psi on the yaw models (paper structure)", Ts=T0)
     names = ("psi_dot_bias",) + tuple(f"psi_dot_from_{name}" for name in psi_model.input_names)
-    return YawFilter(A, B, C, kf.L, names)
+    return YawFilter(A, B, C, kf.L, names, kf_solution=kf.solution)
 
 
 def design_odometry_filter(T0: float, opts: CascadeOptions) -> YawFilter:
@@ -187,7 +188,8 @@ def design_odometry_filter(T0: float, opts: CascadeOptions) -> YawFilter:
     Aa = np.array([[1.0, T0], [0.0, 1.0]])
     Ca = np.array([[1.0, 0.0]])
     Q = np.diag([T0**2 * opts.kf_psi_rv, (opts.bias_b * T0) ** 2])
-    kf = kalman_current(Aa, Ca, Q, ratio**2 * T0**2 * opts.D_theta)
+    kf = kalman_current(Aa, Ca, Q, ratio**2 * T0**2 * opts.D_theta, problem="KF_psi on the yaw models (odometry structure)",
+                        Ts=T0)
     K1, K2 = kf.L[:, 0]
     E = np.array([T0, -T0, 1.0])
     keep = np.array([0.0, 1.0, 0.0])
@@ -196,7 +198,7 @@ def design_odometry_filter(T0: float, opts: CascadeOptions) -> YawFilter:
     C = np.array([[1.0, 0.0, 0.0]])
     L = np.array([[0.0], [0.0], [T0]])
     return YawFilter(A, B, C, L, ("psi_dot_correction", "psi_dot_bias", "psi_minus_odometry"),
-                     structure="odometry", odometry_gain=g, angle_gain=np.array([K1, K2]))
+                     structure="odometry", odometry_gain=g, angle_gain=np.array([K1, K2]), kf_solution=kf.solution)
 
 
 def with_yaw_structure(cascade, yaw_structure: str, *, wheel_radius: float | None = None,

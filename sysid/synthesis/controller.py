@@ -159,7 +159,7 @@ def _part_mu(problem, K, w):
 def _reduce(problem, full: HinfResult, tolerance, min_order):
     """The lowest order within ``tolerance`` of the full controller's mu peaks (module docstring)."""
     from ..design import balanced_reduction
-    from ..design.reduce import _split_unstable
+    from ..lti.reduce import _split_unstable
 
     w = dk_grid(problem.T0)
     K = full.system
