@@ -282,6 +282,8 @@ def test_too_short_logs_of_one_experiment_are_named_beside_good_ones(tmp_path, c
     yaw = DATA / "nxtway_gs_yaw_seed3.csv"
     short = make_log(tmp_path / "s.csv", [row(k, k) for k in range(50)])
     out = tmp_path / "o"
-    assert identify_main([str(yaw), str(short), "--out", str(out), "--no-uncertainty"]) == 0
+    # the design was asked for and is not possible without a tilt model: written, then exit 1
+    assert identify_main([str(yaw), str(short), "--out", str(out), "--no-uncertainty"]) == 1
+    assert "identify: design failed: no tilt model" in capsys.readouterr().err
     doc = json.loads((out / "models.json").read_text())
     assert {s["model"]: s["reason"] for s in doc["skipped"]}["tilt"].startswith(f"balance log too short ({short}")

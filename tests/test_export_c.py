@@ -487,18 +487,20 @@ def test_header_names_the_document_and_its_options_deterministically(designs):
     h64, s64 = c_source(doc, precision="float64")
     assert "const double in[8], double out[2]" in h64 and "float" not in s64.replace("float64", "")
     # one block per loop, its matrices as static const arrays named after the controller.json keys
-    for key, shape in (("thetadot_plant_A", "[11][11]"), ("K_KF_thetadot", "[11]"), ("tilt_realization_A", "[6][6]"),
-                       ("K_phidot", "[6]"), ("yaw_model_B", "[3][2]"), ("K_KF_psi", "[3]")):
+    nt, nd = len(doc["tilt_realization"]["A"]), len(doc["thetadot_plant"]["A"])  # 6 and 7 states on the samples
+    for key, shape in (("thetadot_plant_A", f"[{nd}][{nd}]"), ("K_KF_thetadot", f"[{nd}]"),
+                       ("tilt_realization_A", f"[{nt}][{nt}]"), ("K_phidot", f"[{nt}]"), ("yaw_model_B", "[3][2]"),
+                       ("K_KF_psi", "[3]")):
         assert f"static const float {key}{shape} = " in s
     assert "malloc" not in s and "#include <" not in s and "static float" not in s
 
 
 def test_operation_count_follows_the_equations(designs):
-    # the sample design's step by hand from CascadeController's equations (nt = 6 tilt states, nd = 11
-    # theta_dot plant states, 3 KF_psi states; PID with Kp only; no integral on phi_dot; measured
-    # theta_dot integrated): each sum of n products n multiplications and n - 1 additions
+    # the sample design's step by hand from CascadeController's equations (nt tilt states, nd theta_dot
+    # plant states -- 6 and 7 on the sample logs --, 3 KF_psi states; PID with Kp only; no integral on
+    # phi_dot; measured theta_dot integrated): each sum of n products n multiplications and n - 1 additions
     _, doc, _ = designs["sample"]
-    nt, nd, ny = 6, 11, 3
+    nt, nd, ny = len(doc["tilt_realization"]["A"]), len(doc["thetadot_plant"]["A"]), 3
     dot = lambda n: 2 * n - 1  # noqa: E731
     pid = 1 + 1  # e_theta, Kp e_theta
     thd = (dot(nd) + 1) + 2 * nd + (dot(nd) + 2) + 1 + 2 + (nd * dot(nd) + 2 * nd)
@@ -508,7 +510,7 @@ def test_operation_count_follows_the_equations(designs):
     ops = operation_count(doc)
     assert ops.by_block == {"PID_theta": pid, "LQR_thetadot + KF_thetadot": thd, "LQR_phidot + KF_phidot": phi,
                             "KF_psi + PI_psi": yaw, "duties": duties}
-    assert ops.flops == pid + thd + phi + yaw + duties == 492
+    assert ops.flops == pid + thd + phi + yaw + duties
     assert f"per step: {ops.flops} floating-point operations" in c_source(doc)[0]
 
 
@@ -527,12 +529,12 @@ def test_bad_documents_are_refused_naming_the_key(designs):
                                                        "knows 'paper', 'odometry'"),
         (("options", "integrate"), "both", "'options.integrate' is 'both'"),
         (("anti_windup",), "back-calculation", "'anti_windup' is 'back-calculation'"),
-        (("K_thetadot",), [[1.0, 2.0]], "'K_thetadot' must be 1x11, got shape 1x2"),
+        (("K_thetadot",), [[1.0, 2.0]], f"'K_thetadot' must be 1x{len(doc['thetadot_plant']['A'])}, got shape 1x2"),
         (("tilt_realization", "A"), [[float("nan")] * 6] * 6, "'tilt_realization.A' holds a value that is not finite"),
         (("state_space", "states"), ["x"] * 23, "'state_space.states' is"),
         (("PID_theta", "Kp"), 2.0, "'PID_theta.Kp' differs from the options' value"),
         (("options", "u_limit"), -1, "'options.u_limit' must be a finite positive number"),
-        (("K_thetadot",), [["1e3"] * 11], "'K_thetadot' is not a numeric matrix"),  # numpy reads "1e3"
+        (("K_thetadot",), [["1e3"] * len(doc["thetadot_plant"]["A"])], "'K_thetadot' is not a numeric matrix"),  # numpy reads "1e3"
         # finite, but beyond a float: the C said 'inff' and did not compile (the hostile tester's)
         (("options", "u_limit"), 1e300, "options.u_limit holds 1e.300, beyond float32's range"),
     ]

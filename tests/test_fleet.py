@@ -133,7 +133,7 @@ def test_a_robots_folder_is_what_identify_writes(local_run, fleet_dir, tmp_path)
     _, out = local_run
     alone = tmp_path / "alone"
     assert identify_main([str(fleet_dir / "yaw-only" / "yaw.csv"), "--armax", "4", "4", "4", "3", "--bj", "2", "2",
-                          "2", "3", "1", "--out", str(alone), "-q"]) == 0
+                          "2", "3", "1", "--out", str(alone), "-q"]) == 1  # written; no design without a tilt model
     mine = _files(alone)
     mine.pop(".sysid-results")
     assert _files(out / "yaw-only") == mine

@@ -198,7 +198,17 @@ def test_every_step_agrees_with_the_python_runtime(synth, compiled, name, precis
     # (by far more than the rounding) and off them it is (state_space was obtained by superposition of
     # the same runtime in float64: within the reference's rounding and numpy's own of the product)
     moved = np.abs(r["xn"] - linear)
-    assert np.all((moved > 10 * r["state_tol"]).any(axis=1)[sat]), "a saturated step without the correction"
+    # the correction is proportional to how far the free duty exceeds the limit: on a step that exceeds it
+    # by a hair it is a hair (measured: a step 1e-4 of the limit beyond it moved the state by 8.5 times
+    # the rounding bound; which steps land there depends on round-off, issue 22); asked where it exceeds
+    # the limit by more than 1e-3 of it -- most saturated steps
+    lim = s.options.u_limit
+    free = r["x"] @ np.array(ss["C"]).T + IN @ np.array(ss["D"]).T
+    deep = sat & ((np.abs(free) - lim).max(axis=1) > 1e-3 * lim)
+    assert deep.sum() >= 0.9 * sat.sum()
+    bad = np.flatnonzero(deep & ~(moved > 10 * r["state_tol"]).any(axis=1))
+    assert not bad.size, ("a saturated step without the correction", bad, (np.abs(free) - lim).max(axis=1)[bad],
+                          (moved / np.maximum(r["state_tol"], 1e-300)).max(axis=1)[bad], sat.sum())
     assert worst(moved[~sat], r["state_tol"][~sat] + 1e-9 * np.abs(linear[~sat])) <= 1
 
 

@@ -4,7 +4,8 @@ An identified model of a balancing robot may hold modes that its input and its n
 cannot reach, or that its output nearly does not see (a slow pole beside the double zero near
 ``z = 1``, a mode the fit cancels): they change no transfer function but make the design's
 Riccati and Lyapunov equations ill posed.  :func:`minimal_part` removes the stable ones whose
-Hankel singular value is below ``rtol`` times the largest (balanced truncation of the stable part,
+Hankel singular value is below ``rtol`` times the largest (or times the unstable part's size
+``|B_u| |C_u|`` when that is larger; balanced truncation of the stable part,
 :func:`sysid.design.reduce.balanced_reduction`; the unstable modes are kept as they are) and
 refuses, with :class:`~sysid.errors.NumericalError`, a plant whose unstable mode the input
 nearly cannot reach (no controller can stabilise it reliably).  What it removed is reported
@@ -93,10 +94,15 @@ def minimal_part(A, B, C, *, Ts, controls=1, rtol=RTOL_HSV, what="the plant") ->
                     "order, or without the held zero: --no-tilt-zero) from longer or better excited logs.",
                     problem=what, details={"mode": m.to_dict()})
     hsv = hankel_singular_values(As, Bs, Cs) if As.shape[0] else np.zeros(0)
-    if not hsv.size or hsv[0] <= 0:
+    # the scale the stable states are measured against: the stable part's largest Hankel singular
+    # value, or the unstable part's input-output size when that is larger (a stable part that is
+    # all unobservable has no Hankel singular value above zero)
+    scale = max(float(hsv[0]) if hsv.size else 0.0,
+                float(np.linalg.norm(Bu, 2) * np.linalg.norm(Cu, 2)) if nu else 0.0)
+    if not hsv.size or scale <= 0:
         return MinimalPart(A, B, C, 0, rtol, 1.0, nu)
-    keep = int(np.sum(hsv > rtol * hsv[0]))
-    smallest = float(hsv[keep - 1] / hsv[0])
+    keep = int(np.sum(hsv > rtol * scale))
+    smallest = float(hsv[keep - 1] / scale) if keep else 1.0
     if keep == As.shape[0]:
         return MinimalPart(A, B, C, 0, rtol, smallest, nu)
     red = balanced_reduction(A, B, C, np.zeros((C.shape[0], B.shape[1])), keep + nu, Ts=Ts, method="truncate")

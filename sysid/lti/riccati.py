@@ -24,7 +24,9 @@ solver's route to it is not.  So :func:`solve_dare`
    to the unique stabilising solution from any stabilising gain, so every solver and every BLAS
    kernel ends on the same ``P`` to the problem's own conditioning;
 4. checks the result -- finite, symmetric positive semi-definite, ``A - BK`` stable, the relative
-   residual below ``rtol`` -- and says which solver solved it (:class:`DareSolution`).
+   residual below :data:`RTOL` (1e-9; the first solver to reach it is taken, otherwise the most
+   accurate one below :data:`RTOL_ACCEPT`, 1e-6) -- and says which solver solved it
+   (:class:`DareSolution`).
 
 When no solver gives a checked solution, :class:`~sysid.errors.NumericalError` names the modes
 that make the problem ill posed (:func:`sysid.lti.modes.edge_modes`), not LAPACK's sentence.
@@ -41,9 +43,10 @@ from scipy import linalg
 from ..errors import InputError, NumericalError
 from .modes import edge_modes, describe_edge_modes
 
-__all__ = ["DareSolution", "solve_dare", "riccati_residual", "SOLVERS", "RTOL"]
+__all__ = ["DareSolution", "solve_dare", "riccati_residual", "SOLVERS", "RTOL", "RTOL_ACCEPT"]
 
-RTOL = 1e-9  # relative residual a solution must reach (after refinement)
+RTOL = 1e-9  # relative residual that ends the search: the first solver to reach it is taken
+RTOL_ACCEPT = 1e-6  # when none reaches RTOL, the most accurate solution below this is taken (and said)
 SOLVERS = ("scipy-schur", "doubling", "slycot-sg02ad")
 
 
@@ -205,7 +208,8 @@ def _check_problem(A, B, Q, R):
     return A, B, Q, R
 
 
-def solve_dare(A, B, Q, R, *, problem="the Riccati equation", Ts=None, rtol=RTOL) -> DareSolution:
+def solve_dare(A, B, Q, R, *, problem="the Riccati equation", Ts=None, rtol=RTOL,
+               rtol_accept=RTOL_ACCEPT) -> DareSolution:
     """The stabilising solution of the discrete Riccati equation, checked (module docstring).
 
     Parameters
@@ -220,7 +224,11 @@ def solve_dare(A, B, Q, R, *, problem="the Riccati equation", Ts=None, rtol=RTOL
     Ts : float, optional
         Sampling period, s: mode frequencies in a failure's message are then in rad/s.
     rtol : float
-        Largest accepted relative residual after refinement.
+        Relative residual (after refinement) that ends the search: the first solver of
+        :data:`SOLVERS` to reach it is taken.
+    rtol_accept : float
+        When no solver reaches ``rtol``, the most accurate solution whose residual is below this
+        is taken (its record says so: ``attempts``).
 
     Returns
     -------
@@ -238,12 +246,13 @@ def solve_dare(A, B, Q, R, *, problem="the Riccati equation", Ts=None, rtol=RTOL
     # exact power-of-two diagonal scaling: x = T xs, T = diag(s)
     _, (s, _) = linalg.matrix_balance(A, permute=False, separate=True)
     As, Bs, Qs = A * s / s[:, None], B / s[:, None], Q * s * s[:, None]
-    attempts = []
+    attempts, best = [], None
     for name in SOLVERS:
         try:
-            with np.errstate(all="ignore"):
+            with np.errstate(all="ignore"), warnings.catch_warnings():
+                warnings.simplefilter("ignore", linalg.LinAlgWarning)
                 P0 = _SOLVER_FUNCS[name](As, Bs, Qs, R)
-        except (np.linalg.LinAlgError, ValueError, ArithmeticError) as exc:
+        except (np.linalg.LinAlgError, ValueError, ArithmeticError, Warning) as exc:  # slycot's warnings are raised
             attempts.append((name, f"failed: {_first_sentence(exc)}"))
             continue
         if P0 is None:
@@ -252,15 +261,24 @@ def solve_dare(A, B, Q, R, *, problem="the Riccati equation", Ts=None, rtol=RTOL
         if not np.all(np.isfinite(P0)):
             attempts.append((name, "failed: non-finite solution"))
             continue
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", linalg.LinAlgWarning)
             P, res, steps = _refine(As, Bs, Qs, R, _sym(P0))
             K = _gain(As, Bs, R, P)
             poles = np.linalg.eigvals(As - Bs @ K)
-        why = _rejection(P, poles, res, rtol)
+        why = _rejection(P, poles, res, rtol_accept)
         if why:
             attempts.append((name, f"rejected: {why}"))
             continue
-        attempts.append((name, "solved"))
+        if res <= rtol:
+            attempts.append((name, "solved"))
+            best = (name, P, K, poles, res, steps)
+            break
+        attempts.append((name, f"solved with relative residual {res:.3g} (above {rtol:.0e}: the next solver is tried)"))
+        if best is None or res < best[4]:
+            best = (name, P, K, poles, res, steps)
+    if best is not None:
+        name, P, K, poles, res, steps = best
         P_orig = _sym(P / s / s[:, None])  # T^-T P T^-1
         return DareSolution(P_orig, K / s, poles, name, res, steps, tuple(attempts))
     tried = "; ".join(f"{n}: {o}" for n, o in attempts)

@@ -198,7 +198,7 @@ def _stabilising_lqg(A, B, F, *, rho, margin=0.9995):
         for q in (10.0, 1.0, 100.0):
             try:
                 K = lqg_controller(A, B, F, rho=rho, q_input=q, q_state=qs)
-            except (ValueError, np.linalg.LinAlgError):  # an ill-conditioned Riccati equation
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError):  # no checked Riccati solution (NumericalError)
                 continue
             if np.abs(np.roots(characteristic_polynomial(A, B, F, *K))).max() < margin:
                 return K
