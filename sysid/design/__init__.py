@@ -1,7 +1,7 @@
 """Controller design from identified models: the paper's cascade and its building blocks.
 
 - :mod:`.realize`: identified models -> state space in the paper's forms (1), (2).
-- :mod:`.reduce`: discrete-time square-root balanced truncation with matched DC gain.
+- :mod:`sysid.lti.reduce` (also as :mod:`.reduce`): discrete-time square-root balanced truncation with matched DC gain.
 - :mod:`.riccati`: discrete LQR and the current-estimate Kalman filter of eqs. (10)-(12).
 - :mod:`.frequency`: frequency responses, peak gain and bandwidth of discrete loops.
 - :mod:`.servo`: one loop, LQR (with or without integral action) + Kalman filter, and its closed loop.
