@@ -112,3 +112,13 @@ def test_simulated_robot_log_designs(tmp_path, capsys):
         c = ctl["conditioning"][loop]
         assert c["lqr"]["relative_residual"] <= 1e-9 and c["kf"]["relative_residual"] <= 1e-9
         assert c["lqr"]["closed_loop_max_pole_modulus"] < 1 and c["realization"]["smallest_relative_hsv_kept"] > 1e-9
+    # the report's conditioning table shows controller.json's numbers
+    html = (tmp_path / "o" / "report.html").read_text(encoding="utf-8")
+    table = html[html.index('<table id="conditioning">'):]
+    table = table[:table.index("</table>")]
+    for loop in ("phidot_loop", "thetadot_loop"):
+        c = ctl["conditioning"][loop]
+        row = table[table.index(f"<td>{loop}</td>"):]
+        row = row[:row.index("</tr>")]
+        assert f"{c['realization']['states']} ({c['realization']['removed_states']})" in row
+        assert f"<td>{c['lqr']['solver']}, " in row and f"<td>{c['kf']['solver']}, " in row

@@ -537,7 +537,28 @@ def _controller(doc):
             "K_thetadot_max": _largest(doc.get("K_thetadot") or []),
             "loops": sorted((doc.get("closed_loop_poles_max_modulus") or {}).items()),
             "states": len(((doc.get("state_space") or {}).get("states")) or []),
-            "synthesized": _synthesis(doc), "poles": _controller_poles(doc)}
+            "synthesized": _synthesis(doc), "poles": _controller_poles(doc),
+            "conditioning_rows": _conditioning_rows(doc.get("conditioning"))}
+
+
+def _conditioning_rows(cond):
+    """The report's conditioning table from controller.json's ``conditioning`` (None without it)."""
+    if not isinstance(cond, Mapping):
+        return None
+    rows = []
+    for name in ("phidot_loop", "thetadot_loop"):
+        c = cond.get(name)
+        if not isinstance(c, Mapping):
+            continue
+        real, lqr, kf = (c.get(k) if isinstance(c.get(k), Mapping) else {} for k in ("realization", "lqr", "kf"))
+        gain = c.get("feedback_peak_gain") if isinstance(c.get("feedback_peak_gain"), Mapping) else {}
+        rows.append({"loop": name, "states": real.get("states"), "removed": real.get("removed_states"),
+                     "tolerance": real.get("removal_tolerance"), "hsv": real.get("smallest_relative_hsv_kept"),
+                     "eig": real.get("eigenvector_condition"), "lqr_solver": lqr.get("solver"),
+                     "lqr_residual": lqr.get("relative_residual"), "kf_solver": kf.get("solver"),
+                     "kf_residual": kf.get("relative_residual"), "gain": gain.get("value"),
+                     "gain_unit": gain.get("unit", "")})
+    return rows or None
 
 
 COMPARISON_COLUMNS = (("controller", "controller"), ("mu_upper", "mu peak (upper)"), ("mu_lower", "mu peak (lower)"),
