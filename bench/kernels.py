@@ -12,6 +12,10 @@ A kernel the CPU cannot run is reported by OpenBLAS falling back; the table show
 threadpoolctl saw.  Exits 1 when a run fails or a controller differs by more than 1e-6.
 
     python bench/kernels.py [--kernels Prescott Sandybridge Haswell Zen] [--logs data/*.csv] [--keep DIR]
+                            [--tests tests/test_cascade.py ...]
+
+``--tests`` also runs those test files under each kernel (pytest in a subprocess with the kernel
+set for it alone): a test that asserts a design exists must pass on every kernel.
 
 Issue 22: on an AMD EPYC with numpy 2.4.6 / OpenBLAS 0.3.31 the scipy Schur solver failed on
 Haswell and Zen and solved on Prescott and Sandybridge; see the README ("Reproducible across machines").
@@ -91,6 +95,7 @@ def main(argv=None):
     p.add_argument("--kernels", nargs="+", default=list(KERNELS))
     p.add_argument("--logs", nargs="+", default=sorted(glob.glob(str(ROOT / "data" / "*.csv"))))
     p.add_argument("--keep", help="keep the result folders here (default: a temporary folder)")
+    p.add_argument("--tests", nargs="*", default=[], help="test files to run under each kernel too")
     a = p.parse_args(argv)
     base = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="sysid-kernels-"))
     rows = [run(None, a.logs, base / "default")]
@@ -110,6 +115,15 @@ def main(argv=None):
         k = f"{r['K_phidot']:.6f}" if "K_phidot" in r else "-"
         print(f"{r['kernel']:<18} {r['arch']:<12} {r['exit']:>4} {r['seconds']:>6.1f} {k:>12} {d_ctl:>18.2e} "
               f"{d_par:>18.2e}  {r.get('solvers', '-')}" + ("" if ok else f"   FAILED {' '.join(r['stderr'])}"))
+    if a.tests:
+        print(f"\n{'OPENBLAS_CORETYPE':<18} {'exit':>4} {'s':>6}  pytest's summary line")
+        for k in [None, *a.kernels]:
+            t0 = time.perf_counter()
+            r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *a.tests],
+                               env=_env(k), capture_output=True, text=True, check=False, cwd=ROOT)
+            last = (r.stdout.strip().splitlines() or ["(no output)"])[-1]
+            bad |= r.returncode != 0
+            print(f"{k or 'machine default':<18} {r.returncode:>4} {time.perf_counter() - t0:>6.0f}  {last}")
     print(f"\nreference: the machine's own OpenBLAS setting; pass: every run designs and its controller's "
           f"frequency response is within {TOL:g} (relative) of the reference. Result folders: {base}")
     return 1 if bad else 0

@@ -39,7 +39,7 @@ from .sim.robot import get_robot
 from .synthesis import ALLOWANCE_FORMS, PerformanceRule, SynthesizedController, plot_windup, windup_demonstration
 from .synthesis import METHODS as SYNTHESIS_METHODS
 from .synthesis.plant import TRACKING
-from .errors import InputError
+from .errors import InputError, NumericalError
 from .export.command import add_export_parser
 from .estimate.spec import FOCUS, INITIAL, OFFSETS
 from .identify import DETREND, IdentifyOptions, identify, validate_models
@@ -1022,6 +1022,11 @@ def _run(parser, argv, out=None):
         return 1
     except KeyboardInterrupt:
         return _report_interrupted()
+    except NumericalError as exc:  # a numerical problem the models pose: its message names the model and the mode
+        if _interrupt_came():
+            return _report_interrupted()
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     except Exception as exc:  # a failure of the computation itself
         if _interrupt_came():  # Ctrl-C, turned into another error
             return _report_interrupted()

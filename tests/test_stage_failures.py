@@ -122,3 +122,21 @@ def test_simulated_robot_log_designs(tmp_path, capsys):
         row = row[:row.index("</tr>")]
         assert f"{c['realization']['states']} ({c['realization']['removed_states']})" in row
         assert f"<td>{c['lqr']['solver']}, " in row and f"<td>{c['kf']['solver']}, " in row
+
+
+def test_a_numerical_error_outside_a_stage_is_one_line_without_please_report(tmp_path, capsys, monkeypatch):
+    """sysid analyze re-runs the analysis outside identify's stages: a NumericalError there is exit 1
+    with its own message (it names the model and the mode), not 'computation failed; please report'."""
+    import sysid.cli as cli
+    from sysid.errors import NumericalError
+
+    out = tmp_path / "out"
+    assert main(["identify", str(BALANCE), "--no-uncertainty", "--no-analysis", "--out", str(out), "-q"]) == 0
+    capsys.readouterr()
+
+    def failing(*args, **kwargs):
+        raise NumericalError("LQR_test on the tilt model: its unstable mode z = 1.05 (made to fail)")
+
+    monkeypatch.setattr(cli, "_analysis_into", failing)
+    assert main(["analyze", str(out), "-q"]) == 1
+    assert _err_lines(capsys) == ["error: LQR_test on the tilt model: its unstable mode z = 1.05 (made to fail)"]
