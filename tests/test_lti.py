@@ -103,11 +103,25 @@ def test_an_unreachable_unstable_mode_is_named():
     with pytest.raises(sysid.NumericalError) as err:
         solve_dare(A, B, np.eye(2), np.eye(1), problem="LQR_test on a made-up plant", Ts=TS)
     msg = str(err.value)
-    assert msg.startswith("LQR_test on a made-up plant: no stabilising solution")
+    assert msg.startswith("LQR_test on a made-up plant: the Riccati equation has no stabilising solution")
     assert "z = 1.2 (|z| = 1.20000, unstable, 36.5 rad/s): controllability 0" in msg
     assert err.value.problem == "LQR_test on a made-up plant"
-    assert [a[0] for a in err.value.details["attempts"]] == list(ric.SOLVERS)
+    # refused before any solver: one may return a 'solution' whose pole sits a round-off inside the circle
+    assert err.value.details["attempts"] == []
     assert not isinstance(err.value, sysid.InputError)  # not the user's input: exit 1, not 2
+
+
+def test_a_problem_every_solver_fails_lists_the_attempts(monkeypatch):
+    A, B, Q, R = _tilt_problem()
+    funcs = {name: (lambda *a, _n=name: (_ for _ in ()).throw(np.linalg.LinAlgError(f"{_n} made to fail")))
+             for name in ric.SOLVERS}
+    monkeypatch.setattr(ric, "_SOLVER_FUNCS", funcs)
+    with pytest.raises(sysid.NumericalError) as err:
+        solve_dare(A, B, Q, R, problem="LQR_phidot on a test model", Ts=TS)
+    assert [a[0] for a in err.value.details["attempts"]] == list(ric.SOLVERS)
+    assert str(err.value).startswith("LQR_phidot on a test model: no stabilising solution of the Riccati equation "
+                                     "could be found and checked (scipy-schur: failed: scipy-schur made to fail; ")
+    assert "Modes at the edge of the unit circle" in str(err.value) and "z = 1.04" in str(err.value)
 
 
 @pytest.mark.parametrize("Q, R, match", [

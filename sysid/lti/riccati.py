@@ -243,6 +243,7 @@ def solve_dare(A, B, Q, R, *, problem="the Riccati equation", Ts=None, rtol=RTOL
         problem ill posed (nearly uncontrollable from ``B`` or unseen by ``Q`` near ``|z| = 1``).
     """
     A, B, Q, R = _check_problem(A, B, Q, R)
+    _check_posed(A, B, Q, problem, Ts)
     # exact power-of-two diagonal scaling: x = T xs, T = diag(s)
     _, (s, _) = linalg.matrix_balance(A, permute=False, separate=True)
     As, Bs, Qs = A * s / s[:, None], B / s[:, None], Q * s * s[:, None]
@@ -287,6 +288,22 @@ def solve_dare(A, B, Q, R, *, problem="the Riccati equation", Ts=None, rtol=RTOL
                          f"({tried}). {describe_edge_modes(modes)}",
                          problem=problem, details={"attempts": [list(a) for a in attempts],
                                                    "modes": [m.to_dict() for m in modes]})
+
+
+LOST = 1e-12  # a relative PBH measure below this is a mode lost to round-off (exactly uncontrollable / unseen)
+
+
+def _check_posed(A, B, Q, problem, Ts):
+    """No stabilising solution exists when a mode on or outside the unit circle is uncontrollable, or a
+    mode on it is unseen by ``Q``; a solver may still return one whose closed-loop pole sits a
+    round-off inside the circle (it did on one BLAS kernel).  Such modes are refused before solving."""
+    lost = [m for m in edge_modes(A, B, Q, Ts=Ts)
+            if (m.modulus >= 1 - 1e-9 and m.controllability < LOST)
+            or (abs(m.modulus - 1) < 1e-9 and m.observability < LOST)]
+    if lost:
+        raise NumericalError(f"{problem}: the Riccati equation has no stabilising solution: "
+                             f"{describe_edge_modes(lost)}", problem=problem,
+                             details={"attempts": [], "modes": [m.to_dict() for m in lost]})
 
 
 def _rejection(P, poles, res, rtol):
