@@ -45,7 +45,7 @@ from .estimate.spec import FOCUS, INITIAL, OFFSETS
 from .identify import DETREND, IdentifyOptions, identify, validate_models
 from .io import ReadOptions, read_logs
 from .io.logs import FILL_METHODS
-from .io.models_json import load_models, load_models_from_identification, load_signal_levels
+from .io.models_json import load_models_from_identification, read_models_document
 from .io.output import MARKER, check_out_dir, figure_png, write_results
 from .parallel import AUTO_JOBS_MAX, CONNECT_TIMEOUT, IDENTIFY_PRELOAD, DaskMap, ProcessMap, auto_jobs, take_prestarted
 from .progress import Stage
@@ -136,14 +136,19 @@ def _work_map(args, *preload):
     return contextlib.nullcontext()
 
 
-def _add_ingest_args(p):
+def _add_ingest_args(p, *, ts_of_models=False):
+    """The logs and the reader's options (``ts_of_models``: --Ts defaults to the models', validate)."""
     d = ReadOptions()
     p.add_argument("logs", nargs="*", type=_PATH, metavar="LOGS",
                    help="log files (canonical CSV, or foreign with --schema); required, here or as logs = [...] "
                         "in the --config file")
     p.add_argument("--schema", type=_PATH, metavar="FILE",
                    help="TOML schema mapping a foreign log onto the canonical signals")
-    p.add_argument("--Ts", type=_TS, default=d.Ts, help=f"target sampling interval in seconds (default {d.Ts:g})")
+    if ts_of_models:
+        p.add_argument("--Ts", type=_TS, default=None,
+                       help="sampling interval the logs are read at, seconds (default and only value: the models' Ts)")
+    else:
+        p.add_argument("--Ts", type=_TS, default=d.Ts, help=f"target sampling interval in seconds (default {d.Ts:g})")
     p.add_argument("--min-segment", type=_SECONDS, default=d.min_segment_s, metavar="SECONDS",
                    help=f"segments shorter than this are reported and not used (default {d.min_segment_s})")
     p.add_argument("--fill-gaps", choices=FILL_METHODS, default=d.fill_gaps,
@@ -259,18 +264,11 @@ def _models_file(path):
 
 
 def _load_models(path):
-    """The models and signal levels of a models.json; anything else is bad input (exit 2)."""
+    """The models and signal levels of a models.json, every value checked as it is read
+    (:func:`sysid.io.models_json.read_models_document`); anything else is bad input (exit 2)."""
     p = _models_file(path)
-    try:
-        return load_models(p), load_signal_levels(p)
-    except InputError as exc:
-        if str(p) in str(exc):
-            raise
-        raise InputError(f"{p}: {exc}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{p}: not UTF-8 text, expected a models.json written by identify") from None
-    except (AttributeError, TypeError, ValueError, IndexError, KeyError) as exc:
-        raise InputError(f"{p}: not a models.json written by identify (unexpected content: {exc})") from None
+    models, levels, _ = read_models_document(p)
+    return models, levels
 
 
 def _cmd_inspect(args, out):
@@ -721,10 +719,24 @@ def _cmd_design(args, out):
     return 0
 
 
+def _models_ts(args, models):
+    """The sampling interval validate reads the logs at: the models' (one Ts, checked when they are
+    loaded); a --Ts that differs from it is bad input (the models' fit would be scored on another
+    time scale)."""
+    if not models:
+        return ReadOptions().Ts if args.Ts is None else args.Ts
+    Ts = next(iter(models.values())).Ts
+    if args.Ts is not None and abs(args.Ts - Ts) > 1e-9 * Ts:
+        raise InputError(f"--Ts {args.Ts:g} differs from the sampling interval of the models in {args.models} "
+                         f"(Ts = {Ts:g} s): they are validated on logs read at their own Ts (leave --Ts out)")
+    return Ts
+
+
 def _cmd_validate(args, out):
     if args.out:
         check_out_dir(args.out, mode="update")
     models, _ = _load_models(args.models)
+    args.Ts = _models_ts(args, models)
     with _work_map(args, "sysid.io.logs") as args.work_map:
         dataset = _ingest(args)
     print(dataset.report.summary(), file=out)
@@ -924,7 +936,7 @@ def build_parser():
     commands["validate"] = p = sub.add_parser("validate", help="fit %% and residual tests of saved models on "
                                                                "(new) logs")
     p.add_argument("models", help="models.json written by identify")
-    _add_ingest_args(p)
+    _add_ingest_args(p, ts_of_models=True)
     p.add_argument("--out", type=_PATH, metavar="DIR", help="also write DIR/validation.json")
     _add_work_args(p, "read the logs")
     p.set_defaults(func=_cmd_validate)

@@ -59,6 +59,10 @@ def _check(model, data):
     nu = getattr(model, "nu", 1)
     if data.nu != nu or data.ny != 1:
         raise DataError(f"the model takes {nu} input(s) and 1 output; the data have {data.nu} and {data.ny}")
+    Ts = getattr(model, "Ts", None)
+    if Ts is not None and abs(Ts - data.Ts) > 1e-9 * max(Ts, data.Ts):
+        raise DataError(f"the model's sampling interval Ts = {Ts:g} s is not the data's ({data.Ts:g} s): a model is "
+                        "compared only with data sampled as it was identified")
 
 
 def _is_process(model):
