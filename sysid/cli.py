@@ -55,6 +55,7 @@ from .synthesis import synthesize
 from .report.html import ANTI_WINDUP_FIGURE, DOCUMENTS, report_from_folder
 from .signals import EXPERIMENTS
 from .sim import ROBOTS, SAMPLE_FAULTS, ExperimentConfig, simulate
+from .sim.experiment import MAX_SECONDS, MAX_SEED
 from .sim.excitation import KINDS as EXCITATIONS
 from .sim.link import NO_FAULTS
 from .uncertainty import DOMAINS as WEIGHT_DOMAINS
@@ -302,6 +303,19 @@ _SECONDS = _number(low=0.0, high=1e6)
 _POSITIVE = _number(low=0.0, high=1e12, low_open=True)
 _TS = _number(low=1e-6, high=10.0)  # 1 MHz to 0.1 Hz: what a robot's DSP streams
 _GAIN_ALLOWANCE = _number(low=0.0, high=1.0, high_open=True)  # a relative gain spread, below 1
+
+
+def _whole(*, low, high):
+    """argparse type: a whole number in [low, high]."""
+    def convert(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"expected a whole number from {low} to {high}, got {text!r}")
+        return v
+    return convert
 
 
 def _delay(text):
@@ -848,14 +862,17 @@ def _cmd_simulate(args, out):
 def _add_simulate_args(p):
     d = ExperimentConfig()
     p.add_argument("--experiment", choices=EXPERIMENTS, default=d.experiment)
-    p.add_argument("--seconds", type=_POSITIVE, default=d.seconds)
-    p.add_argument("--seed", type=int, default=1)
+    shortest = ReadOptions().min_segment_s  # a log shorter than the reader's default segment has nothing to identify
+    p.add_argument("--seconds", type=_number(low=shortest, high=MAX_SECONDS), default=d.seconds,
+                   help=f"length of the experiment, {shortest:g} to {MAX_SECONDS:g} s (default {d.seconds:g})")
+    p.add_argument("--seed", type=_whole(low=0, high=MAX_SEED), default=1,
+                   help="seed of the sensors, the excitation and the link (a whole number >= 0; default 1)")
     p.add_argument("--robot", choices=tuple(ROBOTS), default=d.robot)
     p.add_argument("--faults", action="store_true", help="Bluetooth link faults as in the sample logs")
     p.add_argument("--excitation", choices=EXCITATIONS, default=d.excitation)
     p.add_argument("--amplitude", type=_number(low=0.0, high=1e6), default=d.amplitude,
                    help=f"excitation amplitude, duty (default {d.amplitude:g})")
-    p.add_argument("--band", type=float, nargs=2, default=d.band, metavar=("LOW", "HIGH"),
+    p.add_argument("--band", type=_number(low=0.0, high=1.0), nargs=2, default=d.band, metavar=("LOW", "HIGH"),
                    help=f"excitation band as fractions of Nyquist (default {' '.join(f'{b:g}' for b in d.band)})")
     p.add_argument("--out", type=_PATH, default=".", metavar="DIR", help="output folder (default .)")
 

@@ -285,3 +285,30 @@ def test_too_short_logs_of_one_experiment_are_named_beside_good_ones(tmp_path, c
     assert identify_main([str(yaw), str(short), "--out", str(out), "--no-uncertainty"]) == 0
     doc = json.loads((out / "models.json").read_text())
     assert {s["model"]: s["reason"] for s in doc["skipped"]}["tilt"].startswith(f"balance log too short ({short}")
+
+
+@pytest.mark.parametrize("flag, value, says", [
+    ("--seconds", "0.001", "expected a finite number >= 1 and <= 3600"),
+    ("--seconds", "1e6", "expected a finite number >= 1 and <= 3600"),
+    ("--seed", "-1", "expected a whole number from 0 to"),
+    ("--seed", "1.5", "expected a whole number"),
+    ("--band", "0 3", "expected a finite number >= 0 and <= 1"),
+])
+def test_simulate_sizes_are_bounded_before_any_work(tmp_path, capsys, flag, value, says):
+    argv = ["simulate", flag, *value.split(), "--out", str(tmp_path / "o")]
+    with pytest.raises(SystemExit) as exit_:
+        main(argv + ["-q"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert says in err and err.count("\n") == 1 and not (tmp_path / "o").exists(), err
+
+
+def test_the_simulators_library_bounds_are_its_own():
+    from sysid.sim import ExperimentConfig, simulate
+    from sysid.errors import InputError
+
+    for seconds in (0.001, 1e6, float("nan")):
+        with pytest.raises(InputError, match="seconds must be from 0.01 "):
+            ExperimentConfig(seconds=seconds)
+    with pytest.raises(InputError, match="seed must be a whole number from 0"):
+        simulate(ExperimentConfig(seconds=1.0), seed=-1)

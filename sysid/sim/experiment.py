@@ -41,6 +41,16 @@ class RobotFell(RuntimeError):
     """The robot fell over during a simulation (a failure of the experiment, not bad input)."""
 
 
+MIN_PERIODS = 2
+"""Shortest experiment, in DSP periods (``sysid simulate`` asks for the reader's --min-segment)."""
+MAX_SECONDS = 3600.0
+"""Longest experiment, seconds: an hour of the DSP loop (measured: about 0.15 MB and 30 ms of
+simulation per simulated second at T0 = 5 ms, on top of 200 MB)."""
+
+MAX_SEED = 2**63 - 1
+"""Largest seed (numpy's SeedSequence takes any whole number >= 0; the log's name holds it)."""
+
+
 @dataclass(frozen=True)
 class ExperimentConfig:
     """Everything that defines a simulated experiment besides the seed.
@@ -90,8 +100,12 @@ class ExperimentConfig:
         check_choice("experiment", self.experiment, EXPERIMENTS)
         check_choice("excitation", self.excitation, KINDS)
         get_robot(self.robot)
-        if not self.seconds > 0:
-            raise InputError(f"seconds must be positive, got {self.seconds}")
+        if not (isinstance(self.T0, (int, float)) and 0 < self.T0 <= 1):
+            raise InputError(f"T0 must be a period of seconds in (0, 1], got {self.T0!r}")
+        if not MIN_PERIODS * self.T0 <= self.seconds <= MAX_SECONDS:
+            raise InputError(f"seconds must be from {MIN_PERIODS * self.T0:g} ({MIN_PERIODS} periods of {self.T0:g} s) "
+                             f"to {MAX_SECONDS:g} (an hour of the DSP loop: about 0.75 GB and 2 min of simulation), "
+                             f"got {self.seconds:g}")
         if not (isinstance(self.substeps, int) and self.substeps >= 1):
             raise InputError(f"substeps must be a positive integer, got {self.substeps}")
         if self.actuator_delay < 0:
@@ -197,6 +211,8 @@ def simulate(config=None, *, seed=0, stabilizer=None, controller=None, reference
         If the tilt exceeds ``config.fall_angle``.
     """
     c = config or ExperimentConfig()
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED:
+        raise InputError(f"seed must be a whole number from 0 to {MAX_SEED}, got {seed!r}")
     robot = get_robot(c.robot)
     stab = stabilizer or design_stabilizer(robot, c.T0, delay=c.actuator_delay, sensors=c.sensors)
     ss_sensor, ss_exc, ss_link = np.random.SeedSequence(seed).spawn(3)
