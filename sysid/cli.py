@@ -154,7 +154,7 @@ def _add_ingest_args(p, *, ts_of_models=False):
                    help=f"segments shorter than this are reported and not used (default {d.min_segment_s})")
     p.add_argument("--fill-gaps", choices=FILL_METHODS, default=d.fill_gaps,
                    help=f"fill short gaps by linear interpolation (default: {d.fill_gaps}, never interpolate)")
-    p.add_argument("--max-fill", type=int, default=d.max_fill, metavar="N",
+    p.add_argument("--max-fill", type=_whole(low=1, high=MAX_FILL), default=d.max_fill, metavar="N",
                    help=f"largest gap, in missing samples, that --fill-gaps linear fills (default {d.max_fill})")
 
 
@@ -316,6 +316,12 @@ def _whole(*, low, high):
             raise argparse.ArgumentTypeError(f"expected a whole number from {low} to {high}, got {text!r}")
         return v
     return convert
+
+
+MAX_ORDER = 30  # of a polynomial of --armax / --bj (the defaults are at most 7; the fits' cost grows as its cube)
+MAX_ITER = 10_000  # --max-iter (the default is 50)
+MAX_FILL = 1_000  # --max-fill, samples (the default is 2)
+_ORDER = _whole(low=0, high=MAX_ORDER)
 
 
 def _delay(text):
@@ -799,9 +805,9 @@ def _add_design_args(p):
 
 def _add_fit_args(p):
     d, w = IdentifyOptions(), UncertaintyOptions()
-    p.add_argument("--armax", type=int, nargs=4, default=d.armax, metavar=("NA", "NB", "NC", "NK"),
+    p.add_argument("--armax", type=_ORDER, nargs=4, default=d.armax, metavar=("NA", "NB", "NC", "NK"),
                    help=f"orders of the tilt ARMAX u -> phi_dot (default {' '.join(map(str, d.armax))})")
-    p.add_argument("--bj", type=int, nargs=5, default=d.bj, metavar=("NB", "NC", "ND", "NF", "NK"),
+    p.add_argument("--bj", type=_ORDER, nargs=5, default=d.bj, metavar=("NB", "NC", "ND", "NF", "NK"),
                    help=f"orders of the wheel BJ phi_dot -> theta_dot (default {' '.join(map(str, d.bj))})")
     p.add_argument("--no-tilt-zero", action="store_false", dest="tilt_zero_at_one", default=d.tilt_zero_at_one,
                    help="fit the tilt ARMAX without its known zero at z = 1 (default: the zero is held fixed)")
@@ -816,9 +822,9 @@ def _add_fit_args(p):
                         "estimated with the models, see --offsets; constant: the mean, as MATLAB's detrend)")
     p.add_argument("--offsets", choices=OFFSETS, default=d.pem.offsets,
                    help=f"a constant offset per segment estimated jointly with every model (default {d.pem.offsets})")
-    p.add_argument("--max-iter", type=int, default=d.pem.max_iter,
+    p.add_argument("--max-iter", type=_whole(low=0, high=MAX_ITER), default=d.pem.max_iter,
                    help=f"maximum PEM iterations (default {d.pem.max_iter})")
-    p.add_argument("--tol", type=float, default=d.pem.tol,
+    p.add_argument("--tol", type=_number(low=0.0, high=1.0), default=d.pem.tol,
                    help="relative loss decrease that stops the search (default: 0.01/N, the remaining "
                         "step below 0.1 standard deviations)")
     p.add_argument("--initial", choices=INITIAL, default=d.pem.initial,
@@ -835,7 +841,7 @@ def _add_fit_args(p):
     p.add_argument("--weight-order", type=int, choices=(1, 2, 3), default=w.order,
                    help=f"order of the weights (default {w.order})")
     p.add_argument("--weight-domain", choices=WEIGHT_DOMAINS, default=w.domain, help=f"(default {w.domain})")
-    p.add_argument("--confidence", type=float, default=w.confidence,
+    p.add_argument("--confidence", type=_number(low=0.0, high=1.0, low_open=True, high_open=True), default=w.confidence,
                    help=f"quantile of the sampled model errors the envelope keeps (default {w.confidence:g})")
 
 
