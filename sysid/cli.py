@@ -46,7 +46,8 @@ from .identify import DETREND, IdentifyOptions, identify, validate_models
 from .io import ReadOptions, read_logs
 from .io.logs import FILL_METHODS
 from .io.models_json import load_models_from_identification, read_models_document
-from .io.output import MARKER, check_out_dir, figure_png, write_results
+from .io.jsondoc import read_json
+from .io.output import MARKER, check_out_dir, figure_png, to_jsonable, write_results
 from .parallel import AUTO_JOBS_MAX, CONNECT_TIMEOUT, IDENTIFY_PRELOAD, DaskMap, ProcessMap, auto_jobs, take_prestarted
 from .progress import Stage
 from .report import render, render_report
@@ -581,6 +582,53 @@ def _select_backend():
     matplotlib.use("Agg")  # the CLI writes files and opens no window; the library leaves the backend alone
 
 
+def _controller_document(path):
+    """A controller.json read and checked as export-c checks it: its keys and shapes, and its state space
+    the one its gains and realisations make (:func:`sysid.export.c.check_controller_document`)."""
+    from .export.c import check_controller_document
+
+    doc = read_json(path, what="a controller.json written by identify or sysid design")
+    try:
+        check_controller_document(doc)
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
+    return doc
+
+
+def _first_difference(saved, again, where=""):
+    """Where the document ``saved`` differs from ``again`` (the controller rebuilt from the models), in
+    its numbers and flags (the text of notes is not compared): ``"'K_phidot[0][1]' is 1 there, 2 here"``,
+    or None."""
+    if isinstance(saved, dict) and isinstance(again, dict):
+        for key in saved.keys() | again.keys():
+            sub = f"{where}.{key}" if where else key
+            if key not in saved or key not in again:
+                if isinstance(saved.get(key, again.get(key)), str):
+                    continue
+                return f"'{sub}' is {'missing' if key not in saved else 'not in the rebuilt controller'}"
+            found = _first_difference(saved[key], again[key], sub)
+            if found is not None:
+                return found
+        return None
+    if isinstance(saved, list) and isinstance(again, list):
+        if len(saved) != len(again):
+            return f"'{where}' has {len(saved)} entries, the rebuilt controller {len(again)}"
+        for i, (a, b) in enumerate(zip(saved, again)):
+            found = _first_difference(a, b, f"{where}[{i}]")
+            if found is not None:
+                return found
+        return None
+    if isinstance(saved, str) and isinstance(again, str):
+        return None
+    numeric = (int, float)
+    if isinstance(saved, bool) or isinstance(again, bool) or not (isinstance(saved, numeric)
+                                                                   and isinstance(again, numeric)):
+        return None if saved == again else f"'{where}' is {saved!r}, the rebuilt controller's {again!r}"
+    if saved == again or np.isclose(saved, again, rtol=1e-9, atol=1e-12):
+        return None
+    return f"'{where}' is {saved:.6g}, the rebuilt controller's {again:.6g}"
+
+
 def _cmd_analyze(args, out):
     """``sysid analyze DIR``: the analysis of a result folder's design (its controller.json,
     models.json and, when present, uncertainty.json)."""
@@ -590,17 +638,14 @@ def _cmd_analyze(args, out):
     target = args.out or str(folder)
     check_out_dir(target, mode="update")
     models, levels = _load_models(str(folder / "models.json"))
-    try:
-        doc = json.loads((folder / "controller.json").read_text(encoding="utf-8"))
-        preset, u_limit, saved = doc["preset"], doc["options"]["u_limit"], np.asarray(doc["state_space"]["A"], float)
-    except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{folder / 'controller.json'}: not a controller.json written by sysid ({exc})") from None
+    doc = _controller_document(folder / "controller.json")
+    preset, u_limit = doc["preset"], doc["options"]["u_limit"]
     if preset not in PRESETS + SYNTHESIS_METHODS:
         raise InputError(f"{folder / 'controller.json'}: a '{preset}' design cannot be rebuilt from the models; "
                          f"analyze takes designs of the presets {', '.join(PRESETS + SYNTHESIS_METHODS)}")
     weights = None
     if (folder / "uncertainty.json").is_file():
-        weights = json.loads((folder / "uncertainty.json").read_text(encoding="utf-8"))
+        weights = read_json(folder / "uncertainty.json", what="an uncertainty.json written by identify")
     if preset in SYNTHESIS_METHODS:
         args.synthesis, args.u_limit = preset, u_limit
         _check_design_options(args)
@@ -610,10 +655,10 @@ def _cmd_analyze(args, out):
         cas = design_cascade(models, preset=preset, levels=levels, u_limit=u_limit,
                              yaw_structure=o.get("yaw_structure"), wheel_radius=o.get("wheel_radius"),
                              track_width=o.get("track_width"))
-    again = np.asarray(cas.to_dict()["state_space"]["A"], float)
-    if again.shape != saved.shape or not np.allclose(again, saved, rtol=1e-9, atol=1e-12):
+    differs = _first_difference(doc, json.loads(json.dumps(to_jsonable(cas.to_dict()))))
+    if differs is not None:
         raise InputError(f"{folder / 'controller.json'}: its controller is not the one these models and the "
-                         f"'{preset}' preset give (was it edited, or designed from other models?)")
+                         f"'{preset}' preset give ({differs}; was it edited, or designed from other models?)")
     files = {}
     analysis = _analysis_into(cas, weights, args, files, out)
     if analysis is None:

@@ -574,9 +574,9 @@ def test_export_c_command(designs, tmp_path):
     rc, _ = _cli(["export-c", str(src), "--out", str(out_dir), "--double"])
     assert rc == 0 and "const double in[8]" in (out_dir / "sysid_controller.h").read_text()
     (tmp_path / "bad.json").write_text("{not json")
-    with pytest.raises(InputError, match=r"bad\.json: not JSON"):
+    with pytest.raises(InputError, match=r"bad\.json: not valid JSON at line 1, column 2"):
         _cli(["export-c", str(tmp_path / "bad.json"), "--out", str(out_dir)])
-    with pytest.raises(InputError, match=r"missing\.json: cannot read"):
+    with pytest.raises(InputError, match=r"missing\.json: no such file"):
         _cli(["export-c", str(tmp_path / "missing.json"), "--out", str(out_dir)])
     (tmp_path / "models.json").write_text(json.dumps({"models": {}}))
     with pytest.raises(InputError, match=r"models\.json: controller document: missing key 'T0'"):

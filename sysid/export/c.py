@@ -66,6 +66,7 @@ from ..errors import InputError, OptionError, check_choice
 from ..io.output import to_jsonable, write_results
 
 __all__ = ["PRECISIONS", "YAW_STRUCTURES", "HEADER_NAME", "SOURCE_NAME", "c_source", "write_c", "document_hash",
+           "check_controller_document",
            "operation_count", "OperationCount", "rounding_error_bound", "RoundingBound", "unit_roundoff"]
 
 PRECISIONS = ("float32", "float64")
@@ -612,6 +613,83 @@ def _synthesis_program(sp: _Spec) -> tuple:
     return tuple(prog)
 
 
+def _unsaturated_state_space(sp: _Spec, prog) -> tuple:
+    """The state space ``(A, B, C, D)`` of the step ``prog`` computes while no duty is limited,
+    evaluated from the statements themselves (on the unit states and inputs, in float64): what the
+    generated C does with the document's gains and realisations."""
+    n, m = sp.n_states, len(CONTROLLER_INPUTS)
+    X = np.vstack([np.eye(n), np.zeros((m, n))])
+    IN = np.vstack([np.zeros((n, m)), np.eye(m)])
+    consts = {**sp.consts, "half": 0.5}
+    env = {name: IN[:, i] for i, name in enumerate(CONTROLLER_INPUTS)}
+    env["wheel_rates"] = IN[:, 6:8]
+    for b in sp.blocks:
+        block = X[:, sp.slice(b.name)]
+        env[f"s->{b.name}"] = block if b.vector else block[:, 0]
+    nxt = np.zeros((n + m, n))
+
+    def operand(var):
+        found = re.fullmatch(r"(.+)\[(\d+)\]", var)
+        return env[found.group(1)][:, int(found.group(2))] if found else env[var]
+
+    for st in prog:
+        if isinstance(st, _Gather):
+            env[st.target] = np.column_stack([operand(v) for v in st.sources])
+        if not isinstance(st, _Assign):
+            continue  # a _Saturate changes nothing while no duty is limited
+        total = np.zeros(n + m) if st.size is None else np.zeros((n + m, st.size))
+        for t in st.terms:
+            a = operand(t.var)
+            c = None if t.coef is None else np.asarray(consts[t.coef], float)
+            if t.kind == "var":
+                v = a
+            elif t.kind == "scalar":
+                v = c * a
+            elif t.kind == "vec":
+                v = c[None, :] * a[:, None]
+            elif t.kind == "row":
+                v = a @ c
+            else:  # mat
+                v = a @ c.T
+            total = total + t.sign * v
+        if st.state:
+            nxt[:, sp.slice(st.target[3:])] = total if total.ndim == 2 else total[:, None]
+        else:
+            env[st.target] = total
+    U = np.column_stack([env["u1"], env["u2"]])
+    return nxt[:n].T, nxt[n:].T, U[:n].T, U[n:].T
+
+
+def _check_state_space(sp: _Spec, prog):
+    """The document's ``state_space`` must be what its gains and realisations make (the exported step):
+    one controller, whichever part of the document a reader takes."""
+    parts = ("options, tilt_realization, thetadot_plant, yaw_model and the gains K_..." if sp.kind == "cascade"
+             else "synthesis.forward and synthesis.yaw")
+    for key, doc_m, prog_m in zip("ABCD", (sp.A, sp.B, sp.C, sp.D), _unsaturated_state_space(sp, prog)):
+        scale = max(1.0, float(np.max(np.abs(doc_m), initial=0.0)), float(np.max(np.abs(prog_m), initial=0.0)))
+        off = ~np.isclose(doc_m, prog_m, rtol=1e-7, atol=1e-9 * scale)
+        if off.any():
+            i, j = map(int, np.argwhere(off)[0])
+            raise InputError(f"controller document: 'state_space.{key}[{i}][{j}]' is {doc_m[i, j]:.6g} but the "
+                             f"document's {parts} give {prog_m[i, j]:.6g} ({int(off.sum())} of the {off.size} entries "
+                             f"of state_space.{key} differ): the document describes two controllers (was it edited?)")
+
+
+def check_controller_document(controller_doc: dict) -> None:
+    """Raise :class:`~sysid.errors.InputError` unless ``controller_doc`` is a controller document the
+    export reads (every key it needs, of the right type and shape, finite) whose ``state_space`` is the
+    controller its gains and realisations make: what ``sysid analyze`` and ``sysid export-c`` take."""
+    _checked_program(controller_doc)
+
+
+def _checked_program(controller_doc) -> tuple:
+    """``(spec, program)`` of a controller document, its state space checked against its gains."""
+    sp = _parse(controller_doc)
+    prog = _program(sp)
+    _check_state_space(sp, prog)
+    return sp, prog
+
+
 def _integrator(block, integrand, comment, *, held=True):
     """``s->block = s->block + T0 integrand``; ``held``: not while a duty is saturated (anti-windup)."""
     return _Assign(f"s->{block}", None, (_t("var", None, f"s->{block}"), _t("scalar", "T0", integrand)), comment,
@@ -810,8 +888,7 @@ def c_source(controller_doc: dict, *, precision: str = "float32", source_name: s
         know, or ``precision`` not one of :data:`PRECISIONS` (an :class:`~sysid.errors.OptionError`).
     """
     check_choice("precision", precision, PRECISIONS)
-    sp = _parse(controller_doc)
-    prog = _program(sp)
+    sp, prog = _checked_program(controller_doc)
     origin = [f"controller document sha256 {sp.digest}",
               "  (of its canonical JSON: keys sorted, separators ',' and ':'; sysid.export.c.document_hash)"]
     if source_name:
@@ -1064,8 +1141,7 @@ def operation_count(controller_doc: dict) -> OperationCount:
     controller_doc : dict
         A ``controller.json`` document.
     """
-    sp = _parse(controller_doc)
-    return _count(sp, _program(sp))
+    return _count(*_checked_program(controller_doc))
 
 
 _LOOPS = {
@@ -1273,8 +1349,7 @@ def rounding_error_bound(controller_doc: dict, inputs, states, *, precision: str
     RoundingBound
     """
     check_choice("precision", precision, PRECISIONS)
-    sp = _parse(controller_doc)
-    prog = _program(sp)
+    sp, prog = _checked_program(controller_doc)
     u = unit_roundoff(precision)
     IN = np.asarray(inputs, float)
     X = np.asarray(states, float)

@@ -6,7 +6,6 @@ Wired into :mod:`sysid.cli` by :func:`add_export_parser` (the sub-command and it
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from ..errors import InputError
@@ -64,6 +63,7 @@ def run_export_c(args, out) -> int:
         No ``--out``; the file cannot be read, is not JSON or not a controller document the export
         knows; or ``--out`` cannot take the files.  The message names the file (and the key).
     """
+    from ..io.jsondoc import read_json
     from ..io.output import check_out_dir
     from .c import write_c
 
@@ -71,16 +71,7 @@ def run_export_c(args, out) -> int:
         raise InputError("export-c needs --out DIR, the folder for sysid_controller.h and sysid_controller.c")
     path = Path(args.controller)
     check_out_dir(args.out, mode="update")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a UTF-8 text file (expected controller.json)") from None
-    try:
-        doc = json.loads(text)
-    except ValueError as exc:
-        raise InputError(f"{path}: not JSON ({exc})") from None
+    doc = read_json(path, what="a controller.json written by identify or sysid design")
     paths = write_c(doc, args.out, precision="float64" if args.double else "float32", source_name=str(path))
     for p in paths:
         print(f"wrote {p}", file=out)
