@@ -151,13 +151,19 @@ def _paths(value, base, where):
     found = []
     for pattern in value:
         full = under(pattern)
-        if not _MAGIC & set(pattern):
-            found.append(full)  # a plain name: the reader says if it is missing
+        if not _MAGIC & set(pattern) or os.path.lexists(full):
+            # a plain name (the reader says if it is missing), or a name that exists as it is: taken as it
+            # is, though it holds glob characters ('run[1].csv' is that file, not 'run1.csv')
+            found.append(full)
             continue
-        matches = sorted(glob.glob(full, recursive=True))
+        # the pattern alone is globbed: the folder of the file is a name, whatever characters it holds
+        expanded = os.path.expanduser(pattern)
+        root = None if os.path.isabs(expanded) or str(base) in ("", ".") else str(base)
+        matches = sorted(glob.glob(expanded, root_dir=root, recursive=True))
         if not matches:
-            raise InputError(f"{where}: {pattern!r} matches no file (looked in {base or '.'})")
-        found += matches
+            raise InputError(f"{where}: {pattern!r} matches no file (looked in {base or '.'}; a name with glob "
+                             "characters is a pattern unless a file has that very name)")
+        found += [m if root is None else os.path.join(root, m) for m in matches]
     return found
 
 

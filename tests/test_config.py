@@ -126,10 +126,10 @@ def _numeric(text):
     ("Ts = 'abc'", "key 'Ts': expected a number, got 'abc'"),
     ("Ts = true", "key 'Ts': expected a number, got 'true'"),
     ("Ts = [0.005]", "key 'Ts': expected one value (as --Ts TS), got an array"),
-    ("max-iter = 7.5", "key 'max-iter': expected an integer, got 7.5"),
+    ("max-iter = 7.5", "key 'max-iter': expected a whole number, got '7.5'"),
     ("armax = [7, 7, 7]", "key 'armax': expected an array of 4 values (NA NB NC NK), got 3"),
     ("armax = 7", "key 'armax': expected an array of 4 values (NA NB NC NK), got 7"),
-    ("armax = [7, 7, 'x', 3]", "key 'armax' (item 3): expected an integer, got 'x'"),
+    ("armax = [7, 7, 'x', 3]", "key 'armax' (item 3): expected a whole number, got 'x'"),
     ("fill-gaps = 'lin'", "key 'fill-gaps': expected one of 'none', 'linear', got 'lin'"),
     ("weight-order = 4", "key 'weight-order': expected one of 1, 2, 3, got 4"),
     ("no-uncertainty = 1", "key 'no-uncertainty': expected true or false, got 1"),
@@ -197,3 +197,28 @@ def test_design_options_that_cannot_work_are_usage_errors_before_any_work(lab, t
                         (["--tracking", "true", "--delay-allowance", "1"], "go with --synthesis hinf|mu")):
         err = _error(["identify", log, "--out", tmp_path / "x", *extra], capsys)
         assert says in err and not (tmp_path / "x").exists(), err
+
+
+def test_a_log_name_with_glob_characters_that_exists_is_taken_as_it_is(tmp_path, capsys):
+    folder = tmp_path / "lab[2]"  # the folder's own brackets are a name, never a pattern
+    folder.mkdir()
+    for name, bump in (("[a].csv", 0.0), ("a.csv", 0.1), ("run[1].csv", 0.2)):
+        make_log(folder / name, [row(k, k, bump=bump) for k in range(600)])
+    cfg = _write(folder, 'logs = ["[a].csv", "run[1].csv", "a*.csv"]\nout = "results"\n')
+    assert main(["inspect", "--config", str(cfg), "-q"]) == 0
+    files = [f["path"] for f in json.loads((folder / "results" / "ingest.json").read_text())["files"]]
+    assert files == [str(folder / "[a].csv"), str(folder / "run[1].csv"), str(folder / "a.csv")], files
+    # a pattern that matches nothing says so, naming the folder
+    cfg = _write(folder, 'logs = ["x[0-9].csv"]\n')
+    assert "'x[0-9].csv' matches no file" in _error(["inspect", "--config", cfg], capsys)
+
+
+def test_a_fleet_manifest_takes_a_log_name_with_glob_characters_as_it_is(tmp_path):
+    from sysid import fleet
+    from sysid.cli import _robot_parser
+
+    make_log(tmp_path / "[a].csv", [row(k, k) for k in range(600)])
+    make_log(tmp_path / "a.csv", [row(k, k, bump=0.1) for k in range(600)])
+    manifest = _write(tmp_path, '[[robot]]\nname = "r1"\nlogs = ["[a].csv"]\n', name="fleet.toml")
+    (robot,) = fleet.read_manifest(manifest, _robot_parser)
+    assert [Path(p).name for p in robot.options.logs] == ["[a].csv"]
