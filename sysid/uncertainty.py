@@ -521,12 +521,14 @@ def _fit_model_error(result, segs, poles, n_tm, nu, na, n_fir, n_rep, skip, crit
     _, f, r = fit["orders"]
     # 3. joint least squares of (A, c) by alternating the two linear problems, and the covariance
     # of c from the joint Jacobian (in closed loop the noise model's error and c's are correlated)
-    rows = [(e, U, skip(len(e))) for e, U in segs if len(e) - skip(len(e)) >= 1]
-    raw = [_design(e, U, poles, 0, r, f, st) for e, U, st in rows]
+    # the experiments long enough to give a row (index, first row): the same ones, raw and prefiltered
+    rows = [(i, skip(len(e))) for i, (e, _) in enumerate(segs) if len(e) - skip(len(e)) >= 1]
+    raw = [_design(*segs[i], poles, 0, r, f, st) for i, st in rows]
     raw = [X - X.mean(axis=0) for X in raw]
     p = raw[0].shape[1] - 1
     for sweep in range(sweeps if a else 1):
-        Xf = [_design(e, U, poles, 0, r, f, st) for (e, U), (_, _, st) in zip(prefiltered(ar), rows)]
+        pre = prefiltered(ar)
+        Xf = [_design(*pre[i], poles, 0, r, f, st) for i, st in rows]
         Rf, N, n_exp = _qr_rows(Xf, p + 1)
         c = linalg.solve_triangular(Rf[:p, :p], Rf[:p, p])
         rss = float(Rf[p, p] ** 2)

@@ -195,3 +195,18 @@ def test_real_motor_models_get_their_structural_error():
         assert p.structure_median > 5 * p.variance_median and p.structure_dominates > 0.9, p
         np.testing.assert_allclose(w.envelope, w.variance_envelope + w.structure_envelope)
         assert np.all(w.magnitude(w.frequencies) >= w.envelope)
+
+
+def test_an_experiment_too_short_for_a_row_changes_nothing():
+    # issue 25 item 15 (identify --Ts 0.01: "negative dimensions are not allowed"): the experiments too
+    # short to give a row were left out of the raw regressors but not of the prefiltered ones, so that
+    # every later experiment was paired with the one before it
+    d = data(B2, F2, "closed", 0)
+    nominal = sysid.process_model(d, delay=0.0)
+    y, u = d.y[:, 0], d.u[:, 0]
+    parts = [slice(0, 4000), slice(4000, 4012), slice(4012, N)]
+    short = sysid.IOData(y=[y[s] for s in parts], u=[u[s] for s in parts], Ts=TS)
+    without = sysid.IOData(y=[y[parts[0]], y[parts[2]]], u=[u[parts[0]], u[parts[2]]], Ts=TS)
+    a, b = model_error_model(nominal, short), model_error_model(nominal, without)
+    assert (a.na, a.n_fir, a.n_rep) == (b.na, b.n_fir, b.n_rep)
+    np.testing.assert_allclose(a.theta, b.theta, rtol=1e-9, atol=1e-12)
