@@ -157,11 +157,14 @@ def _add_ingest_args(p, *, ts_of_models=False):
                    help=f"fill short gaps by linear interpolation (default: {d.fill_gaps}, never interpolate)")
     p.add_argument("--max-fill", type=_whole(low=1, high=MAX_FILL), default=d.max_fill, metavar="N",
                    help=f"largest gap, in missing samples, that --fill-gaps linear fills (default {d.max_fill})")
+    p.add_argument("--allow-mixed", action="store_true",
+                   help="pool logs of different robots ('# robot:'), sampling intervals or units in one run (by "
+                        "default they are refused, naming the files)")
 
 
 def _ingest(args):
     options = ReadOptions(Ts=args.Ts, min_segment_s=args.min_segment, fill_gaps=args.fill_gaps,
-                          max_fill=args.max_fill)
+                          max_fill=args.max_fill, allow_mixed=args.allow_mixed)
     return read_logs(args.logs, schema=args.schema, options=options, map=getattr(args, "work_map", None),
                      progress=getattr(args, "on_progress", None))
 

@@ -1,5 +1,7 @@
 """Canonical log reader: every link fault on hand-made logs, counted exactly."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -738,3 +740,34 @@ def test_a_run_of_blank_lines_is_one_entry_of_the_report(tmp_path):
     assert d["corrupt_lines"][1] == {"line": 104, "reason": "empty line", "through": 50103}
     assert FileReport.from_dict(d).corrupt == 50001
     check_accounting(r)
+
+
+@pytest.mark.parametrize("meta_a, meta_b, ts_b, what", [
+    ((("robot", "nxtway_gs"),), (("robot", "mini_segway"),), "0.005", "robots"),
+    ((), (), "0.01", "sampling intervals"),
+    ((("unit_u1", "duty"),), (("unit_u1", "V"),), "0.005", "units of u1"),
+])
+def test_logs_of_different_robots_rates_or_units_are_not_pooled_silently(tmp_path, meta_a, meta_b, ts_b, what):
+    a = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)], extra_meta=meta_a)
+    b = make_log(tmp_path / "b.csv", [row(k, k, Ts=float(ts_b), bump=0.1) for k in range(400)], Ts=ts_b,
+                 extra_meta=meta_b)
+    with pytest.raises(InputError) as exc:
+        read_logs([a, b], options=OPT)
+    says = str(exc.value)
+    assert says.startswith(f"logs of different {what} in one run (") and str(a) in says and str(b) in says, says
+    assert "--allow-mixed" in says
+    assert len(read_logs([a, b], options=replace(OPT, allow_mixed=True)).logs) == 2
+    # a log that does not say (no '# robot:') is not counted as another robot
+    c = make_log(tmp_path / "c.csv", [row(k, k, bump=0.2) for k in range(400)])
+    assert len(read_logs([a, c], options=OPT).logs) == 2
+
+
+def test_identify_refuses_two_robots_naming_the_files(tmp_path, capsys):
+    from sysid.cli import identify_main
+
+    a = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)], extra_meta=(("robot", "nxtway_gs"),))
+    b = make_log(tmp_path / "b.csv", [row(k, k, bump=0.1) for k in range(400)], extra_meta=(("robot", "mini_segway"),))
+    assert identify_main([str(a), str(b), "--out", str(tmp_path / "o"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: logs of different robots in one run (nxtway_gs: {a}; mini_segway: {b})")
+    assert not (tmp_path / "o").exists()

@@ -97,7 +97,8 @@ def _identify_run():
         cli.identify = spy
     try:
         with contextlib.redirect_stdout(io.StringIO()):
-            code = identify_main([*map(str, logs), "--out", str(out)])
+            # (the hostile yaw log names another robot than the balance logs: pooled on purpose)
+            code = identify_main([*map(str, logs), "--allow-mixed", "--out", str(out)])
     finally:
         if real is not None:
             cli.identify = real
@@ -109,7 +110,7 @@ def sample_identification():
     """(dataset, Identification) of the sample logs, as identify read and fitted them."""
     run = _identify_run()[1]
     if run is None:  # the CLI no longer calls a module-level identify: fit again
-        ds = sysid.read_logs([str(p) for p in sample_logs()[1]])
+        ds = sysid.read_logs([str(p) for p in sample_logs()[1]], options=sysid.ReadOptions(allow_mixed=True))
         run = ds, sysid.identify(ds)
     return run
 

@@ -67,12 +67,16 @@ class ReadOptions:
         linear interpolation between the neighbouring samples.
     max_fill : int
         Largest gap (missing samples) that ``fill_gaps="linear"`` fills.
+    allow_mixed : bool
+        Pool logs of different robots (``# robot:``), sampling intervals (before resampling) or
+        signal units in one dataset; by default :func:`read_logs` refuses them, naming the files.
     """
 
     Ts: float = 0.005
     min_segment_s: float = 1.0
     fill_gaps: str = "none"
     max_fill: int = 2
+    allow_mixed: bool = False
 
     def __post_init__(self):
         check_choice("fill_gaps", self.fill_gaps, FILL_METHODS)
@@ -855,6 +859,30 @@ def _sealed(log):
     return replace(log, segments=tuple(segments))
 
 
+def _refuse_mixed(logs):
+    """Refuse logs of different robots, native sampling intervals or signal units in one dataset
+    (models fitted on them would describe no robot): one message naming the files of each value."""
+    def groups(value):
+        out = {}
+        for lg in logs:
+            v = value(lg)
+            if v is not None:
+                out.setdefault(v, []).append(str(lg.path))
+        return out
+
+    def ts(lg):
+        return f"{float(lg.report.sampling['Ts_in']):.6g} s"
+
+    checks = (("robots", lambda lg: lg.metadata.get("robot") or None), ("sampling intervals", ts),
+              *((f"units of {s}", (lambda s: lambda lg: lg.units.get(s))(s)) for s in CANONICAL_SIGNALS))
+    for what, value in checks:
+        found = groups(value)
+        if len(found) > 1:
+            listed = "; ".join(f"{v}: {', '.join(files)}" for v, files in found.items())
+            raise InputError(f"logs of different {what} in one run ({listed}): models fitted on them describe no "
+                            "one robot; read them in separate runs (or give --allow-mixed to pool them anyway)")
+
+
 def read_logs(paths, *, schema=None, options=None, map=None, progress=None):  # noqa: A002 - map: see sysid.parallel
     """Read several logs into one :class:`~sysid.data.Dataset`.
 
@@ -892,4 +920,6 @@ def read_logs(paths, *, schema=None, options=None, map=None, progress=None):  # 
         step(p)
     logs = tuple(logs)
     _refuse_same_samples(logs)
+    if not options.allow_mixed:
+        _refuse_mixed(logs)
     return Dataset(logs=logs, Ts=options.Ts, report=IngestReport(tuple(lg.report for lg in logs)))
