@@ -771,3 +771,43 @@ def test_identify_refuses_two_robots_naming_the_files(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith(f"error: logs of different robots in one run (nxtway_gs: {a}; mini_segway: {b})")
     assert not (tmp_path / "o").exists()
+
+
+def _with_times(path, t, *, Ts="0.005"):
+    lines = []
+    for k, tk in enumerate(t):
+        fields = row(k % 65536, k).split(",")
+        fields[1] = f"{tk:.6f}"
+        lines.append(",".join(fields))
+    return make_log(path, lines, Ts=Ts)
+
+
+def test_a_jittery_time_column_without_ts_is_refused_not_turned_into_samples(tmp_path):
+    # issue 25 item 7: consecutive counters, time steps of 1-12 periods: the median (35 ms) made
+    # 6,000 packets 42,000 samples
+    t = np.cumsum(np.random.default_rng(0).integers(1, 13, 6000)) * 0.005
+    p = _with_times(tmp_path / "j.csv", t, Ts=None)
+    with pytest.raises(LogFormatError) as exc:
+        read_log(p, options=OPT)
+    says = str(exc.value)
+    assert says.startswith(f"{p}: column 't': gives no one sampling interval: its steps per packet range from 0.005 "
+                           "to 0.06 s") and "give the sampling interval as a '# Ts: <seconds>'" in says, says
+
+
+def test_clock_jumps_and_freezes_are_reported_and_the_counter_believed(tmp_path):
+    # issue 25 item 9: t goes back 1 s once, and stands still for 500 rows
+    t = np.arange(6000) * 0.005
+    t[3000:] -= 1.0
+    t[4000:4500] = t[4000]
+    lg = read_log(_with_times(tmp_path / "c.csv", t), options=OPT)
+    s = lg.report.sampling
+    assert s["ok"] is False and s["t_backward_steps"] == 1 and s["t_frozen_steps"] == 499
+    w = "\n".join(lg.report.warnings)
+    assert "column 't' goes back against the packet counter (1 step(s), first at line 3004, by up to 0.995 s)" in w
+    assert "column 't' stands still against the packet counter (499 step(s), first at line 4005; the longest " \
+           "for 500 rows from line 4004)" in w
+    # the samples are the counter's: 6000 in one segment, nothing lost or moved
+    assert lg.report.kept == 6000 and lg.report.missing_samples == 0 and len(lg.segments) == 1
+    # a sound time column says nothing
+    sound = read_log(_with_times(tmp_path / "s.csv", np.arange(6000) * 0.005), options=OPT).report
+    assert sound.sampling["ok"] is True and not sound.warnings

@@ -623,11 +623,60 @@ def _lone_times(t, Ts, far=8):
 
 
 def _time_per_period(counters, t):
-    """The time column's step per counter step, over consecutive rows that count forward."""
+    """The time column's step per counter step, over consecutive rows that count forward, and the
+    index of the later row of each step."""
     ds = np.diff(counters)
     ds %= SEQ_MODULUS
     ok = (ds > 0) & (ds < SEQ_MODULUS // 2)
-    return np.diff(t)[ok] / ds[ok]
+    return np.diff(t)[ok] / ds[ok], np.flatnonzero(ok) + 1
+
+
+TIME_STEP_TOLERANCE = 0.25
+"""A time step per counter step that differs from the sampling interval by more than this fraction
+disagrees with the counter (jitter of a DSP's time stamps is far below it)."""
+MAX_DISAGREEING_STEPS = 0.05
+"""Without a '# Ts' line, the time column gives Ts only if at most this fraction of its steps
+disagree with their median."""
+
+
+def _runs(mask):
+    """``(start, length)`` of every run of True in ``mask``."""
+    if not mask.any():
+        return np.zeros(0, int), np.zeros(0, int)
+    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
+    start, stop = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    return start, stop - start
+
+
+def _time_disagreements(per, rows, lines, Ts):
+    """What the time column says against the counter, step by step (``per``: seconds per counter
+    step; ``rows``: the row of each step; ``lines``: the file line of each row): counts for the
+    sampling report and one warning per kind (back, standing still, ahead), with the first line."""
+    tol = TIME_STEP_TOLERANCE * Ts
+    kinds = (("t_backward_steps", per < -tol, "goes back"),
+             ("t_frozen_steps", np.abs(per) <= tol, "stands still"),
+             ("t_early_steps", (per > tol) & (per < Ts - tol), "steps less than one period"),
+             ("t_ahead_steps", per > Ts + tol, "jumps ahead"))
+    counts, warnings = {}, []
+    for key, mask, what in kinds:
+        n = int(mask.sum())
+        counts[key] = n
+        if not n:
+            continue
+        first = int(lines[rows[np.flatnonzero(mask)[0]]])
+        start, length = _runs(mask)
+        detail = f"{n} step(s), first at line {first}"
+        if key == "t_frozen_steps":
+            longest = int(np.argmax(length))
+            detail += (f"; the longest for {int(length[longest]) + 1} rows from line "
+                       f"{int(lines[rows[start[longest]] - 1])}")
+        elif key == "t_backward_steps":
+            detail += f", by up to {float(-per[mask].min()):.6g} s"
+        elif key == "t_ahead_steps":
+            detail += f", by up to {float(per[mask].max() - Ts):.6g} s more than the counter says"
+        warnings.append(f"column 't' {what} against the packet counter ({detail}): the time stamps are not "
+                        f"believed there (the counter places the samples at Ts = {Ts:g} s)")
+    return counts, warnings
 
 
 def _read_canonical(path, options):
@@ -663,7 +712,7 @@ def _read_canonical(path, options):
     warnings = _skipped_warnings(table)
     sampling = {}
     t = table.column("t")[keep] if has_t else None
-    per = _time_per_period(counters, t) if has_t else None  # seconds per counter step
+    per, per_rows = _time_per_period(counters, t) if has_t else (None, None)  # seconds per counter step
     if "Ts" in meta:
         try:
             Ts_in = float(meta["Ts"])
@@ -682,6 +731,13 @@ def _read_canonical(path, options):
         if not TS_RANGE[0] <= Ts_in <= TS_RANGE[1]:
             raise LogFormatError(path, f"column 't' gives a sampling interval of {Ts_in:g} s, outside "
                                        f"{TS_RANGE[0]:g} to {TS_RANGE[1]:g} s (is it in seconds?)", column="t")
+        off = np.abs(per - Ts_in) > TIME_STEP_TOLERANCE * Ts_in
+        if off.mean() > MAX_DISAGREEING_STEPS:
+            raise LogFormatError(path, f"gives no one sampling interval: its steps per packet range from "
+                                       f"{float(per.min()):.6g} to {float(per.max()):.6g} s, and {off.mean():.0%} of "
+                                       f"them differ from their median {Ts_in:.6g} s by more than "
+                                       f"{TIME_STEP_TOLERANCE:.0%}; give the sampling interval as a '# Ts: <seconds>' "
+                                       "metadata line", column="t")
         sampling["source"] = "median of column t"
     else:
         raise LogFormatError(path, "no Ts: give a '# Ts: <seconds>' metadata line or a 't' column")
@@ -690,9 +746,12 @@ def _read_canonical(path, options):
         sampling["t_median_dt"] = float(np.median(per))
         sampling["t_jitter_std"] = float(per.std())
         rel = abs(sampling["t_median_dt"] - Ts_in) / Ts_in
-        sampling["ok"] = bool(rel < 0.01)
+        counts, disagree = _time_disagreements(per, per_rows, table.line_numbers[keep], Ts_in)
+        sampling.update(counts)
+        sampling["ok"] = bool(rel < 0.01) and not disagree
         if rel >= 0.01:
             warnings.append(f"time column gives a median step of {sampling['t_median_dt']:g} s but Ts is {Ts_in:g} s")
+        warnings += disagree
     del per
     def same(i, j):
         return bool(np.array_equal(table.values[keep[i]], table.values[keep[j]], equal_nan=True))
