@@ -221,3 +221,26 @@ def test_an_extra_column_with_text_late_or_at_a_chunk_edge_is_set_aside(tmp_path
         monkeypatch.setattr(parse, "_CHUNK", chunk)
         r = read_log(path, schema=tmp_path / "s.toml", options=ReadOptions(min_segment_s=0)).report
         assert (r.kept, r.corrupt) == (2000, 0) and any("'status' (from line 302)" in w for w in r.warnings), chunk
+
+
+def test_the_span_between_two_windows_is_left_out_not_lost(tmp_path):
+    # issue 25 item 8 (LOG028, windows 1.6-8 s and 10-17.2 s: missing_samples 2000 beside outside_window 6241)
+    (tmp_path / "s.toml").write_text(SCHEMA + "\n[[windows]]\nstart = 0.5\nend = 1.5\n"
+                                              "\n[[windows]]\nstart = 2.5\nend = 3.5\n")
+    for fill in ("none", "linear"):
+        r = read_log(write_foreign(tmp_path / "log.csv", np.arange(0, 4000.0)), schema=tmp_path / "s.toml",
+                     options=ReadOptions(min_segment_s=0, fill_gaps=fill, max_fill=5000)).report
+        assert r.missing_samples == 0 and r.filled_samples == 0 and r.outside_window == 4000 - 2002
+        assert len(r.segments) == 2 and [s.t_start for s in r.segments] == pytest.approx([0.5, 2.5])
+
+
+def test_a_clock_jumping_back_starts_a_new_segment_and_says_so(tmp_path):
+    # issue 25 item 9: the rows after a jump back of 0.5 s were interleaved by time into one segment
+    t_ms = np.concatenate((np.arange(0, 2000.0), np.arange(1500.0, 3500.0)))
+    (tmp_path / "s.toml").write_text(SCHEMA)
+    r = read_log(write_foreign(tmp_path / "log.csv", t_ms), schema=tmp_path / "s.toml",
+                 options=ReadOptions(min_segment_s=0)).report
+    assert r.reordered == 0 and r.conflicts == 0 and r.duplicates == 0 and r.missing_samples == 0
+    assert len(r.segments) == 2 and r.sampling["clock_jumps_back"] == 1
+    assert any(w.startswith("column 'time_ms' goes back by 0.499 s at line 2002 (a jump of the clock)")
+               for w in r.warnings), r.warnings

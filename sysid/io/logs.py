@@ -102,6 +102,7 @@ class _Break:
     step: int | None
     ambiguous: bool = False
     alternative: int = 0
+    kind: str = "restart"  # "restart" (of the counter) or "clock" (a foreign log's time column jumps back)
 
 
 def _counter_breaks(seq, *, t=None, Ts=None, same=None, confirm=10, far=1000, long_run=500):
@@ -434,21 +435,24 @@ def _out_of_place(arrival):
     return n - lis
 
 
-def _gap_index(steps, options):
+def _gap_index(steps, options, cuts=()):
     """From sample-index steps between kept samples, return (missing, filled, breaks).
 
     ``steps[i]`` is the number of sample periods between kept sample ``i``
     and ``i + 1`` (1 = consecutive).  ``breaks`` are the indices ``i`` after
-    which a segment ends.
+    which a segment ends.  ``cuts``: indices ``i`` where a segment ends whatever the step, and
+    the span is not lost samples (between two schema windows: left out, not lost).
     """
     gaps = steps - 1
-    missing = int(gaps.sum())
+    cut = np.zeros(len(gaps), dtype=bool)
+    cut[np.asarray(cuts, dtype=np.int64)] = True
+    missing = int(gaps[~cut].sum())
     if options.fill_gaps == "linear":
-        fill = (gaps >= 1) & (gaps <= options.max_fill)
+        fill = (gaps >= 1) & (gaps <= options.max_fill) & ~cut
     else:
         fill = np.zeros_like(gaps, dtype=bool)
     filled = int(gaps[fill].sum())
-    breaks = np.flatnonzero((gaps >= 1) & ~fill)
+    breaks = np.flatnonzero(((gaps >= 1) & ~fill) | cut)
     return missing, filled, breaks
 
 
@@ -462,12 +466,16 @@ def _fill(pos, X):
 
 
 def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts_in, jitter,
-           signal_cols, transforms, units, experiment, metadata, options, sampling, warnings, corrupt, breaks=()):
+           signal_cols, transforms, units, experiment, metadata, options, sampling, warnings, corrupt, breaks=(),
+           windows=None):
     """Shared back end: order, split, fill, resample, derive, and report.
 
     ``breaks``: the :class:`_Break` es of the packet counter (indices into the kept rows); each
     epoch between them is ordered on its own and starts a new segment, after a gap the time
-    stamps measured or, after a restart, right after the previous epoch in file order.
+    stamps measured or, after a restart, right after the previous epoch in file order (the next
+    counter value, or with time keys one period on).  ``windows``: the schema window of every
+    kept row; where it changes a segment ends, and the span between the windows is left out, not
+    lost samples.
     """
     values = table.values  # never copied whole: a log has millions of rows
     lines = table.line_numbers
@@ -483,8 +491,8 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
             first_key = int(order_keys[a])  # the epoch's first row, in its own unwrapped keys
             if step is not None and last + step - first_key + k[0] > top:
                 shift = last + step - first_key  # after a gap the time stamps measured
-            else:
-                shift = top + 1 - k[0]  # a restart: right after the previous epoch, in file order
+            else:  # a restart: right after the previous epoch, in file order
+                shift = top + (1 if unwrap else Ts_in) - k[0]
                 forced.append(n_rows - 1)
         key_parts.append(k + shift)
         row_parts.append(r + a)
@@ -493,7 +501,8 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
         dup, conflicts, reordered = dup + d, conflicts + c, reordered + moved
     keys, rows = np.concatenate(key_parts), np.concatenate(row_parts)
     del key_parts, row_parts
-    restart_lines = tuple(int(lines[keep_rows[br.index]]) for br in breaks if br.step is None)
+    restart_lines = tuple(int(lines[keep_rows[br.index]]) for br in breaks if br.step is None and br.kind == "restart")
+    window_cuts = np.flatnonzero(np.diff(windows[rows])) if windows is not None else ()
     ambiguous_lines = tuple(int(lines[keep_rows[br.index]]) for br in breaks if br.ambiguous)
     idx = keep_rows[rows]  # table rows, in sample order
     del rows
@@ -515,7 +524,7 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
         pos = np.concatenate(([0], np.cumsum(np.maximum(np.rint(dts / Ts_in), 1)))).astype(np.int64)
         del dts
     del keys
-    missing, filled, gaps = _gap_index(np.diff(pos), options)
+    missing, filled, gaps = _gap_index(np.diff(pos), options, cuts=window_cuts)
     if forced:
         gaps = np.union1d(gaps, np.asarray(forced, dtype=np.int64))
     try:
@@ -631,6 +640,9 @@ def _time_per_period(counters, t):
     return np.diff(t)[ok] / ds[ok], np.flatnonzero(ok) + 1
 
 
+CLOCK_JUMP_PERIODS = 50
+"""A foreign log's time column going back by more than this many sampling intervals is a jump of
+the clock (a late row comes a few periods late), not rows to interleave by their time stamps."""
 TIME_STEP_TOLERANCE = 0.25
 """A time step per counter step that differs from the sampling interval by more than this fraction
 disagrees with the counter (jitter of a DSP's time stamps is far below it)."""
@@ -813,6 +825,23 @@ def _read_foreign(path, schema, options):
     keep = np.flatnonzero(inside & ~lone)
     if len(keep) == 0:
         raise LogFormatError(path, f"no rows inside the schema's time windows {list(schema.windows)}")
+    windows = None
+    if schema.windows:
+        windows = np.zeros(len(keep), dtype=np.int32)
+        for w, (a, b) in enumerate(schema.windows):
+            windows[(t[keep] >= a) & (t[keep] <= b)] = w
+    breaks = []
+    if schema.time_column:
+        # the clock going back by more than a late row would (a reset or a jump of the logger's
+        # clock): the rows after it are a new segment in file order, not interleaved with the rows
+        # before by their time stamps
+        back = np.flatnonzero(np.diff(t[keep]) < -CLOCK_JUMP_PERIODS * Ts_in) + 1
+        for i in back:
+            breaks.append(_Break(int(i), None, kind="clock"))
+            warnings.append(f"column '{schema.time_column}' goes back by {float(t[keep][i - 1] - t[keep][i]):.6g} s "
+                            f"at line {int(table.line_numbers[keep[i]])} (a jump of the clock): the rows from there "
+                            "on are a new segment, after the ones before in file order")
+        sampling["clock_jumps_back"] = len(back)
     transforms = {s: m.apply for s, m in schema.signals.items()}
     meta = {"schema": schema.name, **{k: str(v) for k, v in schema.metadata.items()}}
     meta.update({k: v for k, v in table.metadata.items()})
@@ -821,7 +850,7 @@ def _read_foreign(path, schema, options):
         order_keys=t[keep] - t[np.argmin(lone)], unwrap=False, Ts_in=Ts_in, jitter=jitter,  # from the first sound row
         signal_cols=[m.column for m in schema.signals.values()], transforms=transforms,
         units=schema.units(), experiment=schema.experiment, metadata=meta, options=options,
-        sampling=sampling, warnings=warnings, corrupt=corrupt,
+        sampling=sampling, warnings=warnings, corrupt=corrupt, breaks=breaks, windows=windows,
     )
 
 
