@@ -260,6 +260,8 @@ def _models_file(path):
         raise InputError(f"{p}: is a folder, {expected}{hint}")
     if not p.exists():
         raise InputError(f"{p}: no such file ({expected})")
+    if not p.is_file():  # a pipe or a FIFO: the file is read by more than one command (design, analyze)
+        raise InputError(f"{p}: is not a regular file (a pipe, FIFO or device); {expected}")
     try:
         with open(p, "rb"):
             pass

@@ -811,3 +811,39 @@ def test_clock_jumps_and_freezes_are_reported_and_the_counter_believed(tmp_path)
     # a sound time column says nothing
     sound = read_log(_with_times(tmp_path / "s.csv", np.arange(6000) * 0.005), options=OPT).report
     assert sound.sampling["ok"] is True and not sound.warnings
+
+
+def test_a_fifo_is_read_once_and_one_without_a_writer_is_refused(tmp_path, monkeypatch):
+    # issue 25 item 13: "cannot be read (None)" (a seek on a pipe), and a FIFO without a writer hung
+    import os
+    import threading
+
+    import sysid.io.parse as parse
+
+    src = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)])
+    fifo = tmp_path / "log.fifo"
+    os.mkfifo(fifo)
+
+    def write():
+        with open(fifo, "wb") as fh:
+            fh.write(src.read_bytes())
+
+    writer = threading.Thread(target=write)
+    writer.start()
+    ds = read_logs([fifo], options=OPT)
+    writer.join()
+    assert ds.report.files[0].kept == 400 and ds.logs[0].path == str(fifo)
+    monkeypatch.setattr(parse, "PIPE_WAIT", 0.3)
+    with pytest.raises(LogFormatError, match=r"log\.fifo: is a pipe or FIFO that nobody wrote to within 0\.3 s"):
+        read_logs([fifo], options=OPT)
+
+
+def test_a_log_piped_into_dev_stdin_is_read(tmp_path):
+    import subprocess
+    import sys
+
+    src = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)])
+    done = subprocess.run([sys.executable, "-m", "sysid", "inspect", "/dev/stdin", "--jobs", "2"],
+                          input=src.read_bytes(), capture_output=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert b"/dev/stdin" in done.stdout and b"400" in done.stdout and not done.stderr

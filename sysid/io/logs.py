@@ -40,7 +40,7 @@ from ..data import Dataset, LogData, Segment
 from ..errors import InputError, LogFormatError, OptionError, check_choice
 from ..progress import Stage
 from ..signals import CANONICAL_SIGNALS, DEFAULT_UNITS, EXPERIMENTS, TS_RANGE, derive
-from .parse import CorruptLine, merge_runs, parse_csv
+from .parse import CorruptLine, is_stream, merge_runs, parse_csv, read_stream
 from .report import FileReport, IngestReport, SegmentInfo
 from .resample import plan_rate, to_target_rate
 from .schema import load_schema
@@ -998,6 +998,8 @@ def read_logs(paths, *, schema=None, options=None, map=None, progress=None):  # 
     if not paths:
         raise InputError("no log files given")
     _refuse_repeats(paths)
+    # a pipe or FIFO is read once, here: the work map's processes could not read it (another stdin)
+    paths = [read_stream(p) if is_stream(p) else p for p in paths]
     options = options or ReadOptions()
     if isinstance(schema, (str, Path)):
         schema = load_schema(schema)

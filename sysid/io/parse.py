@@ -11,7 +11,10 @@ import codecs
 import csv
 import io
 import itertools
+import os
 import re
+import select
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -401,6 +404,70 @@ class _Rows:
         self.n += k
 
 
+PIPE_WAIT = 10.0
+"""Seconds a pipe or FIFO given as a log may take to have a writer and its first bytes."""
+
+
+class StreamLog(str):
+    """The name of a log that is a pipe, a FIFO or a terminal (``/dev/stdin``, ``<(cmd)``), with the
+    bytes read from it (:func:`read_stream`): such a file can be read only once, and only by the
+    process that was given it, so the reader takes its content, not its name, to the work map."""
+
+    content: bytes
+
+    def __new__(cls, name, content):
+        obj = super().__new__(cls, name)
+        obj.content = content
+        return obj
+
+    def __reduce__(self):
+        return StreamLog, (str(self), self.content)
+
+
+def is_stream(path):
+    """Whether ``path`` names something that is not a regular file, a folder or nothing (a pipe, a
+    FIFO, a character device, a socket): it can be read once only."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
+
+
+def read_stream(path, *, wait=None):
+    """The whole content of the pipe or FIFO ``path``, read once, as a :class:`StreamLog`.
+
+    Raises
+    ------
+    LogFormatError
+        No writer (or no byte) within ``wait`` seconds (default :data:`PIPE_WAIT`; a FIFO nobody
+        writes to would block forever), or it cannot be read.
+    """
+    wait = PIPE_WAIT if wait is None else wait
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # opening a FIFO without a writer does not block
+    except OSError as exc:
+        raise LogFormatError(path, f"cannot be read ({exc.strerror})") from None
+    try:
+        poller = select.poll()
+        poller.register(fd, select.POLLIN | select.POLLPRI)
+        if not poller.poll(wait * 1000):
+            raise LogFormatError(path, f"is a pipe or FIFO that nobody wrote to within {wait:g} s (is the command "
+                                       "that should write the log running?)")
+        os.set_blocking(fd, True)
+        chunks = []
+        while True:
+            block = os.read(fd, _CHUNK)
+            if not block:
+                break
+            chunks.append(block)
+    except OSError as exc:
+        raise LogFormatError(path, f"cannot be read ({exc.strerror})") from None
+    finally:
+        os.close(fd)
+    return StreamLog(str(path), b"".join(chunks))
+
+
 def parse_csv(path, *, required=(), numeric=(), skip_text_columns=False):
     """Parse a comma-separated log with optional ``# key: value`` metadata.
 
@@ -435,6 +502,11 @@ def parse_csv(path, *, required=(), numeric=(), skip_text_columns=False):
         Missing or empty file, binary content, no header, duplicate or missing columns,
         metadata given twice with different values, or no parsable data row at all.
     """
+    if isinstance(path, StreamLog):  # a pipe, read once already
+        return _parse(Path(path), io.BytesIO(path.content), required, numeric, skip_text_columns)
+    if is_stream(path):
+        stream = read_stream(path)
+        return _parse(Path(path), io.BytesIO(stream.content), required, numeric, skip_text_columns)
     path = Path(path)
     try:
         with open(path, "rb") as fh:
