@@ -109,6 +109,12 @@ def test_windows_count_rows_outside(tmp_path):
         (lambda s: s.replace('scale = 0.001', 'scale = nan'), r"\[time\] scale must be a finite"),
         (lambda s: s.replace('scale = 0.001', 'scale = inf'), r"\[time\] scale must be a finite"),
         (lambda s: s.replace('scale = 0.001', 'scale = -0.001'), r"\[time\] scale must be positive"),
+        # issue 25 item 14: a column read by two signals, or a signal read from the time column
+        (lambda s: s.replace('column = "vr"', 'column = "vl"'),
+         r"\[signals.u1\] and \[signals.u2\] both read column 'vl': each signal needs a column of its own"),
+        (lambda s: s.replace('column = "gz"', 'column = "time_ms"'),
+         r"\[signals.psi_dot\] reads the time column 'time_ms'"),
+        (lambda s: s.replace('unit = "V"', 'unit = 5', 1), r"\[signals.u1\] unit must be a text in quotes \(a unit"),
     ],
 )
 def test_bad_schemas(tmp_path, edit, match):

@@ -117,9 +117,9 @@ def _table(path, where, value):
     return value
 
 
-def _text(path, where, value):
+def _text(path, where, value, *, what="a column name"):
     if not isinstance(value, str):
-        raise SchemaError(path, f"{where} must be a text in quotes (a column name), got {value!r}")
+        raise SchemaError(path, f"{where} must be a text in quotes ({what}), got {value!r}")
     return value
 
 
@@ -213,8 +213,17 @@ def load_schema(path):
             scale=scale,
             offset=_number(path, f"[{where}] offset", spec.get("offset", 0.0)),
             sign=sign,
-            unit=str(spec.get("unit", "")),
+            unit=_text(path, f"[{where}] unit", spec.get("unit", ""), what="a unit, e.g. \"V\""),
         )
+    readers = {}
+    for sig, m in signals.items():
+        if time_column is not None and m.column == time_column:
+            raise SchemaError(path, f"[signals.{sig}] reads the time column {m.column!r}: a signal needs a column "
+                                    "of its own")
+        if m.column in readers:
+            raise SchemaError(path, f"[signals.{readers[m.column]}] and [signals.{sig}] both read column {m.column!r}: "
+                                    "each signal needs a column of its own (a copy would hide a mapping mistake)")
+        readers[m.column] = sig
 
     windows = []
     raw_windows = doc.get("windows", [])
