@@ -31,6 +31,7 @@ import pickle
 import signal
 import sys
 import threading
+import warnings
 
 __all__ = ["serial", "ProcessMap", "DaskMap", "DASK_MISSING", "CONNECT_TIMEOUT", "prestart", "take_prestarted", "discard_prestarted", "IDENTIFY_PRELOAD",
            "AUTO_JOBS_MAX", "auto_jobs"]
@@ -48,10 +49,28 @@ _BLAS_THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "
 _OK, _RAISED = "ok", "raised"
 
 
-def _guarded(fn, item):
-    """Run ``fn(item)`` in a worker; an exception comes back as data (see :func:`_unwrap`), so that
-    one whose constructor does not take its message alone (it does not unpickle) arrives whole."""
+def _caller_filters():
+    """The caller's warning filters (those that pickle), for its work units run elsewhere: a worker
+    shows and hides the warnings the caller would (the CLI hides numpy's RuntimeWarning notes)."""
+    out = []
+    for f in warnings.filters:
+        try:
+            pickle.dumps(f)
+        except Exception:  # noqa: BLE001 - a category of a module the worker cannot import
+            continue
+        out.append(f)
+    return tuple(out)
+
+
+def _guarded(fn, item, filters=None):
+    """Run ``fn(item)`` in a worker (under the caller's warning ``filters`` when given); an exception
+    comes back as data (see :func:`_unwrap`), so that one whose constructor does not take its
+    message alone (it does not unpickle) arrives whole."""
     try:
+        if filters is not None:
+            with warnings.catch_warnings():
+                warnings.filters[:] = list(filters)
+                return _OK, fn(item)
         return _OK, fn(item)
     except Exception as exc:  # noqa: BLE001 - every failure of the unit is the caller's to raise
         state = (type(exc), exc.args, dict(vars(exc)))
@@ -210,6 +229,7 @@ class _Shared:
 
     def __init__(self, executor, started, fn, items):
         self._executor, self._fn, self._items = executor, fn, items
+        self._filters = _caller_filters()  # the warnings the caller shows, as it maps
         self._pending = collections.deque(range(len(items)))  # not taken by anyone yet
         self._futures = {}
         self._lock = threading.Lock()
@@ -223,7 +243,7 @@ class _Shared:
                 return
             k = self._pending.popleft()
             try:
-                f = self._executor.submit(_guarded, self._fn, self._items[k])
+                f = self._executor.submit(_guarded, self._fn, self._items[k], self._filters)
             except RuntimeError:  # the executor is shutting down (an error or Ctrl-C elsewhere)
                 self._pending.appendleft(k)
                 return
@@ -366,7 +386,8 @@ class DaskMap:
 
     def __call__(self, fn, items):
         items = list(items)
-        futures = self._client.map(_guarded, [fn] * len(items), items, pure=False)
+        filters = _caller_filters()
+        futures = self._client.map(_guarded, [fn] * len(items), items, [filters] * len(items), pure=False)
         return self._results(futures)
 
     def _results(self, futures):
