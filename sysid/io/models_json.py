@@ -28,7 +28,7 @@ from ..models import PolynomialModel, ProcessModel
 from .jsondoc import DocumentError, describe, integer, mapping, matrix, number, numbers, read_json, text
 
 __all__ = ["models_document", "load_models", "load_models_from_identification", "load_signal_levels",
-           "read_models_document", "MAX_DELAY_SAMPLES", "MAX_COEFFICIENTS"]
+           "read_models_document", "load_terminations", "MAX_DELAY_SAMPLES", "MAX_COEFFICIENTS"]
 
 _COUNT = {2: "two", 3: "three"}
 
@@ -304,6 +304,18 @@ def load_models(path):
 def load_models_from_identification(ident):
     """The model objects of an :class:`~sysid.identify.Identification`, keyed as :func:`load_models` keys them."""
     return {f.key: f.result.model for f in ident.fitted}
+
+
+def load_terminations(path):
+    """key -> how each polynomial model's search ended (its ``termination`` in the models.json; for
+    :func:`sysid.models.checks.design_blockers`); models without one are left out."""
+    models = read_json(path, what=WHAT).get("models", {})
+    out = {}
+    for key, row in MODEL_TABLE.items():
+        entry = row.section(models).get(row.entries[0]) if isinstance(models, dict) else None
+        if isinstance(entry, dict) and isinstance(entry.get("termination"), str):
+            out[key] = entry["termination"]
+    return out
 
 
 def load_signal_levels(path):
