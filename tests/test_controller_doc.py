@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-import sysid.cli as cli
+from sysid import cli
 from sysid.cli import main
 from sysid.errors import InputError
 from sysid.export.c import check_controller_document

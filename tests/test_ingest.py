@@ -847,3 +847,28 @@ def test_a_log_piped_into_dev_stdin_is_read(tmp_path):
                           input=src.read_bytes(), capture_output=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert b"/dev/stdin" in done.stdout and b"400" in done.stdout and not done.stderr
+
+
+@pytest.mark.parametrize("change", ["append", "truncate"])
+def test_a_log_changed_while_it_is_read_is_refused(tmp_path, monkeypatch, change):
+    # issue 25 item 9: a log changed or truncated while it was read was taken as it was
+    import os
+
+    import sysid.io.parse as parse
+
+    p = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)])
+    real_scan = parse._scan
+
+    def scan_then_change(path, fh):
+        out = real_scan(path, fh)
+        if change == "append":
+            with open(p, "a") as other:
+                other.write(row(400, 400) + "\n")
+        else:
+            os.truncate(p, p.stat().st_size // 2)
+        return out
+
+    monkeypatch.setattr(parse, "_scan", scan_then_change)
+    with pytest.raises(LogFormatError, match=r"a\.csv: changed while it was read \(\d+ bytes, then \d+\): is the "
+                                             r"logger still writing it"):
+        read_log(p, options=OPT)

@@ -1,12 +1,11 @@
 """design_blockers: the models a design must not be made from (issue 25 item 12)."""
 
 import numpy as np
+from test_models_json import models_doc, write
 
 from sysid.io.models_json import load_models, load_terminations
 from sysid.models import PolynomialModel, ProcessModel
 from sysid.models.checks import design_blockers
-
-from test_models_json import models_doc, write
 
 
 def tilt(std=1e-3):

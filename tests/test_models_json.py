@@ -4,8 +4,8 @@ import json
 
 import numpy as np
 import pytest
-
 from helpers import changed_document, make_log, row
+
 from sysid.cli import main
 from sysid.io.models_json import MAX_DELAY_SAMPLES, read_models_document
 from sysid.models import PolynomialModel, ProcessModel

@@ -37,7 +37,7 @@ def test_workers_follow_the_callers_warning_filters(tmp_path):
     (tmp_path / "run.py").write_text(SCRIPT)
     env = {"PYTHONPATH": f"{ROOT}:{tmp_path}", "PATH": "/usr/bin:/bin"}
     done = subprocess.run([sys.executable, str(tmp_path / "run.py")], capture_output=True, text=True, env=env,
-                          timeout=300, cwd=tmp_path)
+                          timeout=300, cwd=tmp_path, check=False)
     assert done.returncode == 0, done.stderr
     shown = [ln for ln in done.stderr.splitlines() if ": RuntimeWarning: " in ln]
     # only the second map's warnings (0-3), from this process or a worker; none of the first's

@@ -23,8 +23,18 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["MAX_DEPTH", "DocumentError", "read_json", "number", "integer", "text", "numbers", "matrix", "mapping",
-           "describe"]
+__all__ = [
+    "MAX_DEPTH",
+    "DocumentError",
+    "describe",
+    "integer",
+    "mapping",
+    "matrix",
+    "number",
+    "numbers",
+    "read_json",
+    "text",
+]
 
 MAX_DEPTH = 64
 """Deepest nesting of objects and arrays accepted (the workbench's documents have at most 6)."""

@@ -25,10 +25,28 @@ import numpy as np
 from ..errors import InputError
 from ..model_table import MODEL_TABLE
 from ..models import PolynomialModel, ProcessModel
-from .jsondoc import DocumentError, describe, integer, mapping, matrix, number, numbers, read_json, text
+from .jsondoc import (
+    DocumentError,
+    describe,
+    integer,
+    mapping,
+    matrix,
+    number,
+    numbers,
+    read_json,
+    text,
+)
 
-__all__ = ["models_document", "load_models", "load_models_from_identification", "load_signal_levels",
-           "read_models_document", "load_terminations", "MAX_DELAY_SAMPLES", "MAX_COEFFICIENTS"]
+__all__ = [
+    "MAX_COEFFICIENTS",
+    "MAX_DELAY_SAMPLES",
+    "load_models",
+    "load_models_from_identification",
+    "load_signal_levels",
+    "load_terminations",
+    "models_document",
+    "read_models_document",
+]
 
 _COUNT = {2: "two", 3: "three"}
 
@@ -131,7 +149,7 @@ class _Checker:
             given = mapping(e["orders"], f"{where}.orders", path=self.path)
             for k, v in given.items():
                 if k not in orders:
-                    self.fail(f"{where}.orders.{k}", f"is not an order (na, nb, nc, nd, nf, nk)")
+                    self.fail(f"{where}.orders.{k}", "is not an order (na, nb, nc, nd, nf, nk)")
                 if integer(v, f"{where}.orders.{k}", path=self.path, low=0) != orders[k]:
                     self.fail(f"{where}.orders.{k}", f"is {v!r} but the polynomials give {orders[k]}")
         noise = self.number(e, "noise_variance", where, low=0.0)
@@ -162,8 +180,8 @@ class _Checker:
                 if len(bad):
                     j = int(bad[0])
                     self.fail(f"{where}.parameters.values[{j}]",
-                              f"is {float(values[j])!r} but {names[j]} of the polynomials is {float(coef[j])!r} (the values must "
-                              "be the polynomials' coefficients)")
+                              f"is {float(values[j])!r} but {names[j]} of the polynomials is {float(coef[j])!r} "
+                              "(the values must be the polynomials' coefficients)")
             if par.get("covariance") is not None:
                 cov = self.covariance(par["covariance"], f"{where}.parameters.covariance", len(names))
         model = PolynomialModel(A=polys["A"], B=B, C=polys["C"], D=polys["D"], F=polys["F"], Ts=Ts,
@@ -198,11 +216,12 @@ class _Checker:
             Ts = ts if Ts is None else Ts
             d = self.number(e, "delay", w, low=0.0) if "delay" in e else 0.0
             if d > MAX_DELAY_SAMPLES * ts:
-                self.fail(f"{w}.delay", f"is {d:g} s, more than {MAX_DELAY_SAMPLES} samples ({MAX_DELAY_SAMPLES * ts:g} "
-                                        f"s at Ts = {ts:g} s): not an actuation delay of a balancing robot")
+                self.fail(f"{w}.delay", f"is {d:g} s, more than {MAX_DELAY_SAMPLES} samples "
+                                        f"({MAX_DELAY_SAMPLES * ts:g} s at Ts = {ts:g} s): not an actuation delay of a "
+                                        "balancing robot")
             delays.append(d)
-            s = [None if e.get(k) is None else self.number(e, k, w, low=0.0, allow_nan=True) for k in ("K_std", "T_std")]
-            stds.append(s)
+            stds.append([None if e.get(k) is None else self.number(e, k, w, low=0.0, allow_nan=True)
+                         for k in ("K_std", "T_std")])
         noises = [self.number(e, "noise_variance", w, low=0.0) if "noise_variance" in e else 0.0
                   for w, e in zip(where, entries)]
         if len(set(noises)) > 1:
@@ -233,7 +252,8 @@ class _Checker:
                 mapping(value, f"models.{key}", path=self.path)
                 for sub in value:
                     if f"{key}.{sub}" not in known:
-                        self.fail(f"models.{key}.{sub}", f"is not a model of the workbench (models.json holds {listed})")
+                        self.fail(f"models.{key}.{sub}",
+                                  f"is not a model of the workbench (models.json holds {listed})")
             elif key not in known:
                 self.fail(f"models.{key}", f"is not a model of the workbench (models.json holds {listed})")
         out = {}

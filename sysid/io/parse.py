@@ -209,7 +209,7 @@ def _blocks(fh, end, sep, size=_CHUNK):
     while left > 0:
         data = fh.read(min(size, left))
         if not data:  # the file shrank since it was scanned
-            break
+            raise FileChanged
         left -= len(data)
         data = rest + data if rest else data
         cut = data.rfind(sep) if left > 0 else len(data) - 1
@@ -404,6 +404,10 @@ class _Rows:
         self.n += k
 
 
+class FileChanged(Exception):
+    """The file holds fewer bytes than when it was scanned (it is being rewritten)."""
+
+
 PIPE_WAIT = 10.0
 """Seconds a pipe or FIFO given as a log may take to have a writer and its first bytes."""
 
@@ -510,13 +514,22 @@ def parse_csv(path, *, required=(), numeric=(), skip_text_columns=False):
     path = Path(path)
     try:
         with open(path, "rb") as fh:
-            return _parse(path, fh, required, numeric, skip_text_columns)
+            before = os.fstat(fh.fileno())
+            try:
+                table = _parse(path, fh, required, numeric, skip_text_columns)
+            except FileChanged:
+                table = None
+            after = os.fstat(fh.fileno())
     except FileNotFoundError:
         raise LogFormatError(path, "no such file") from None
     except IsADirectoryError:
         raise LogFormatError(path, "is a directory, expected a CSV file") from None
     except OSError as exc:
         raise LogFormatError(path, f"cannot be read ({exc.strerror})") from None
+    if table is None or (before.st_size, before.st_mtime_ns) != (after.st_size, after.st_mtime_ns):
+        raise LogFormatError(path, f"changed while it was read ({before.st_size} bytes, then {after.st_size}): is the "
+                                   "logger still writing it? Read it once it is complete")
+    return table
 
 
 def _parse(path, fh, required, numeric, skip_text_columns):

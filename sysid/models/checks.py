@@ -24,7 +24,7 @@ import numpy as np
 from .polynomial import PolynomialModel
 from .process import ProcessModel
 
-__all__ = ["MAX_RELATIVE_SE", "MAX_COEFFICIENT_SE", "design_blockers", "terminations_of"]
+__all__ = ["MAX_COEFFICIENT_SE", "MAX_RELATIVE_SE", "design_blockers", "terminations_of"]
 
 MAX_RELATIVE_SE = 1.0
 """Largest standard error of a process model's gain or time constant, relative to the value."""
