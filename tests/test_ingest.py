@@ -872,3 +872,16 @@ def test_a_log_changed_while_it_is_read_is_refused(tmp_path, monkeypatch, change
     with pytest.raises(LogFormatError, match=r"a\.csv: changed while it was read \(\d+ bytes, then \d+\): is the "
                                              r"logger still writing it"):
         read_log(p, options=OPT)
+
+
+def test_a_saturated_duty_is_reported(tmp_path):
+    # issue 25 item 12: a balance log saturated at +-100 gave a "pass" tilt model without a word
+    lines = []
+    for k in range(2000):
+        u = float(np.clip(300 * np.sin(0.05 * k), -100, 100))
+        lines.append(f"{k},{k * 0.005:.6f},{u:.6f},{u:.6f},{0.01 * k:.6f},{0.02 * k:.6f},{np.sin(0.05 * k):.6f},0.0")
+    w = read_log(make_log(tmp_path / "s.csv", lines), options=OPT).report.warnings
+    assert any(x.startswith("u1 is at +-100 in 78.6% of the samples (788 at +100, 785 at -100): a saturated input")
+               for x in w), w
+    # a duty that reaches its largest value now and then is not saturated
+    assert not read_log(make_log(tmp_path / "f.csv", [row(k, k) for k in range(2000)]), options=OPT).report.warnings

@@ -566,6 +566,7 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
         segments.append(
             Segment(str(path), len(segments), info.t_start, options.Ts, MappingProxyType(sig), bool(used))
         )
+    warnings = list(warnings) + _saturation_warnings(segments)
     report = FileReport(
         path=str(path),
         format=fmt,
@@ -596,6 +597,32 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
     all_units["u"] = all_units["u1"]
     all_units["theta_dot"] = all_units["theta1_dot"]
     return LogData(str(path), experiment, options.Ts, metadata, all_units, tuple(segments), report)
+
+
+SATURATED_FRACTION = 0.01
+"""A duty at its extreme value (both signs alike) in more than this fraction of the samples is
+reported as saturated: the models would be fitted to a clipped input."""
+
+
+def _saturation_warnings(segments):
+    """A warning for each duty (u1, u2) that sits at its largest magnitude, the same on both signs
+    (a limit), in more than :data:`SATURATED_FRACTION` of the samples of the used segments."""
+    out = []
+    for name in ("u1", "u2"):
+        parts = [np.asarray(s.signals[name]) for s in segments if s.used and name in s.signals]
+        if not parts:
+            continue
+        u = np.concatenate(parts)
+        top = float(np.max(np.abs(u))) if len(u) else 0.0
+        if top == 0.0:
+            continue
+        at = np.abs(np.abs(u) - top) <= 1e-9 * top
+        hi, lo = int(np.sum(at & (u > 0))), int(np.sum(at & (u < 0)))
+        if (hi + lo) > SATURATED_FRACTION * len(u) and hi and lo:
+            out.append(f"{name} is at +-{top:g} in {(hi + lo) / len(u):.1%} of the samples ({hi} at +{top:g}, {lo} "
+                       f"at -{top:g}): a saturated input (the models are fitted to the clipped duty; a design "
+                       f"needs --u-limit at most {top:g})")
+    return out
 
 
 def _sampling_from_time(path, t, column):

@@ -82,8 +82,9 @@ def models_document(ident):
 MAX_DELAY_SAMPLES = 200
 """Longest input delay of a process model read from a models.json, in samples (identify's own
 grid stops at 50 ms; each sample of delay is a state of the design and of the simulation)."""
-MAX_COEFFICIENTS = 1000
-"""Most coefficients of one polynomial of a models.json model (identify's orders are below 20)."""
+MAX_COEFFICIENTS = 200
+"""Most coefficients of one polynomial of a models.json model (identify's orders are at most 30; as the
+longest delay, each coefficient is a state of the design)."""
 TS_RANGE = (1e-6, 10.0)
 """The sampling intervals a models.json may have (as identify's --Ts)."""
 WHAT = "a models.json written by identify"
