@@ -47,6 +47,7 @@ from .io import ReadOptions, read_logs
 from .io.logs import FILL_METHODS
 from .io.models_json import load_models_from_identification, read_models_document
 from .io.jsondoc import read_json
+from .io.weights_json import load_weights
 from .io.output import MARKER, check_out_dir, figure_png, to_jsonable, write_results
 from .parallel import AUTO_JOBS_MAX, CONNECT_TIMEOUT, IDENTIFY_PRELOAD, DaskMap, ProcessMap, auto_jobs, take_prestarted
 from .progress import Stage
@@ -650,7 +651,7 @@ def _cmd_analyze(args, out):
                          f"analyze takes designs of the presets {', '.join(PRESETS + SYNTHESIS_METHODS)}")
     weights = None
     if (folder / "uncertainty.json").is_file():
-        weights = read_json(folder / "uncertainty.json", what="an uncertainty.json written by identify")
+        weights = load_weights(folder / "uncertainty.json")
     if preset in SYNTHESIS_METHODS:
         args.synthesis, args.u_limit = preset, u_limit
         _check_design_options(args)
