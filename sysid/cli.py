@@ -112,7 +112,8 @@ def _add_work_args(p, what):
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help=f"{what} on the Dask cluster of this scheduler (tcp://HOST:PORT; needs pip install "
                         "sysid[dask], and the workers must see the logs at the same paths)")
-    p.add_argument("--scheduler-timeout", type=_POSITIVE, default=CONNECT_TIMEOUT, metavar="SECONDS",
+    p.add_argument("--scheduler-timeout", type=_number(low=0.0, high=600.0, low_open=True), default=CONNECT_TIMEOUT,
+                   metavar="SECONDS",
                    help=f"how long to wait for the scheduler to answer (default {CONNECT_TIMEOUT:g})")
     p.add_argument("--progress", dest="progress_mode", choices=PROGRESS_MODES, default="auto",
                    help="the stages' progress on stderr: auto (default) a bar when stderr is a terminal and "
@@ -331,16 +332,20 @@ MAX_FILL = 1_000  # --max-fill, samples (the default is 2)
 _ORDER = _whole(low=0, high=MAX_ORDER)
 
 
+MAX_DELAY = 1.0  # seconds of a delay option: an actuation delay of a balancing robot (models.json takes 200 samples)
+
+
 def _delay(text):
-    """argparse type of a delay option: seconds >= 0 or 'estimate'."""
+    """argparse type of a delay option: seconds from 0 to MAX_DELAY, or 'estimate'."""
     if text == "estimate":
         return text
+    expected = f"expected seconds from 0 to {MAX_DELAY:g} or 'estimate', got {text!r}"
     try:
         v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds >= 0 or 'estimate', got {text!r}") from None
-    if not v >= 0:
-        raise argparse.ArgumentTypeError(f"expected seconds >= 0 or 'estimate', got {text!r}")
+        raise argparse.ArgumentTypeError(expected) from None
+    if not 0 <= v <= MAX_DELAY:  # (NaN and inf too: each sample of delay is a coefficient of the model)
+        raise argparse.ArgumentTypeError(expected)
     return v
 
 

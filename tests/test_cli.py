@@ -144,7 +144,8 @@ def test_a_sampling_interval_out_of_range_is_bad_input(tmp_path, ts, capsys):
 @pytest.mark.parametrize("flag,value", [("--u-limit", "-3"), ("--u-limit", "inf"), ("--min-segment", "nan"),
                                         ("--min-segment", "-1"), ("--armax", "700 7 7 3"), ("--bj", "3 3 3 -7 1"),
                                         ("--max-iter", "100000000"), ("--max-fill", "0"), ("--confidence", "7"),
-                                        ("--tol", "nan")])
+                                        ("--tol", "nan"), ("--motor-delay", "inf"), ("--yaw-delay", "1e6"),
+                                        ("--scheduler-timeout", "1e11")])
 def test_numeric_options_are_checked_before_any_work(tmp_path, faulty_log, capsys, flag, value):
     with pytest.raises(SystemExit) as exit_:
         identify_main([str(faulty_log), flag, *value.split(), "--out", str(tmp_path / "o")])

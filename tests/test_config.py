@@ -120,7 +120,7 @@ def _numeric(text):
 @pytest.mark.parametrize("text, says", [
     ("min_segmnt = 2", "unknown key 'min_segmnt' (did you mean 'min-segment'?)"),
     ("ts = 0.005", "unknown key 'ts' (did you mean 'Ts'?)"),
-    ("bogus = 1", "unknown key 'bogus'; valid keys: allowance-form, armax, bj, confidence,"),
+    ("bogus = 1", "unknown key 'bogus'; valid keys: allow-mixed, allowance-form, armax, bj, confidence,"),
     ("[identify]\nTs = 0.005", "unknown key 'identify'"),
     ("config = 'other.toml'", "key 'config' is not an option a file can set"),
     ("Ts = 'abc'", "key 'Ts': expected a number, got 'abc'"),
