@@ -45,7 +45,7 @@ from .estimate.spec import FOCUS, INITIAL, OFFSETS
 from .identify import DETREND, IdentifyOptions, identify, validate_models
 from .io import ReadOptions, read_logs
 from .io.logs import FILL_METHODS
-from .io.models_json import load_models_from_identification, read_models_document
+from .io.models_json import MAX_DELAY_SAMPLES, load_models_from_identification, read_models_document
 from .io.jsondoc import read_json
 from .io.weights_json import load_weights
 from .io.output import MARKER, check_out_dir, figure_png, to_jsonable, write_results
@@ -332,7 +332,8 @@ MAX_FILL = 1_000  # --max-fill, samples (the default is 2)
 _ORDER = _whole(low=0, high=MAX_ORDER)
 
 
-MAX_DELAY = 1.0  # seconds of a delay option: an actuation delay of a balancing robot (models.json takes 200 samples)
+MAX_DELAY = 1.0  # seconds of a delay option: an actuation delay of a balancing robot (and at most
+# MAX_DELAY_SAMPLES samples at --Ts, as a models.json holds: see _identify_options)
 
 
 def _delay(text):
@@ -359,6 +360,11 @@ def _identify_options(args):
             if bar is not None:
                 bar.close()  # a progress bar drawn in place ends before the search's lines
             print(f"  {msg}", file=sys.stderr)
+    for option, delay in (("--yaw-delay", args.yaw_delay), ("--motor-delay", args.motor_delay)):
+        if delay != "estimate" and delay > MAX_DELAY_SAMPLES * args.Ts * (1 + 1e-9):
+            raise InputError(f"{option} {delay:g} is more than {MAX_DELAY_SAMPLES} samples at --Ts {args.Ts:g} "
+                             f"(at most {MAX_DELAY_SAMPLES * args.Ts:g} s: each sample of delay is a coefficient of "
+                             "the model and a state of the design)")
     pem = replace(d.pem, max_iter=args.max_iter, tol=args.tol, initial=args.initial, focus=args.focus,
                   offsets=args.offsets, display=display)
     return replace(d, armax=tuple(args.armax), bj=tuple(args.bj), yaw_delay=args.yaw_delay,
@@ -608,8 +614,8 @@ def _controller_document(path):
 
 def _first_difference(saved, again, where=""):
     """Where the document ``saved`` differs from ``again`` (the controller rebuilt from the models), in
-    its numbers and flags (the text of notes is not compared): ``"'K_phidot[0][1]' is 1 there, 2 here"``,
-    or None."""
+    its numbers and flags (the text of notes is not compared): ``"'K_phidot[0][1]' is 1.5, the rebuilt
+    controller's 1.2"``, or None."""
     if isinstance(saved, dict) and isinstance(again, dict):
         for key in saved.keys() | again.keys():
             sub = f"{where}.{key}" if where else key

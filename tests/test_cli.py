@@ -315,3 +315,12 @@ def test_the_simulators_library_bounds_are_its_own():
             ExperimentConfig(seconds=seconds)
     with pytest.raises(InputError, match="seed must be a whole number from 0"):
         simulate(ExperimentConfig(seconds=1.0), seed=-1)
+
+
+def test_a_delay_longer_than_a_models_json_holds_is_refused(tmp_path, faulty_log, capsys):
+    # identify must not write a models.json its own loader refuses (at most 200 samples of delay)
+    out = tmp_path / "o"
+    assert identify_main([str(faulty_log), "--Ts", "0.001", "--min-segment", "0.1", "--motor-delay", "0.5",
+                          "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --motor-delay 0.5 is more than 200 samples at --Ts 0.001") and not out.exists()
