@@ -885,3 +885,16 @@ def test_a_saturated_duty_is_reported(tmp_path):
                for x in w), w
     # a duty that reaches its largest value now and then is not saturated
     assert not read_log(make_log(tmp_path / "f.csv", [row(k, k) for k in range(2000)]), options=OPT).report.warnings
+
+
+def test_native_rates_within_two_percent_are_one_rate(tmp_path):
+    # a jittery time column's median step differs a little from log to log
+    from test_schema import SCHEMA, write_foreign
+
+    (tmp_path / "s.toml").write_text(SCHEMA)
+    a = write_foreign(tmp_path / "a.csv", np.arange(0, 3000.0))
+    b = write_foreign(tmp_path / "b.csv", np.arange(0, 3000.0) * 1.004, f=1.3)
+    assert len(read_logs([a, b], schema=tmp_path / "s.toml", options=OPT).logs) == 2
+    c = write_foreign(tmp_path / "c.csv", np.arange(0, 3000.0) * 2.0, f=1.7)
+    with pytest.raises(InputError, match="logs of different sampling intervals in one run"):
+        read_logs([a, c], schema=tmp_path / "s.toml", options=OPT)

@@ -974,6 +974,11 @@ def _sealed(log):
     return replace(log, segments=tuple(segments))
 
 
+MIXED_TS_TOLERANCE = 0.02
+"""Native sampling intervals within this fraction of each other are one rate (a jittery time
+column's median step differs a little from log to log)."""
+
+
 def _refuse_mixed(logs):
     """Refuse logs of different robots, native sampling intervals or signal units in one dataset
     (models fitted on them would describe no robot): one message naming the files of each value."""
@@ -985,8 +990,15 @@ def _refuse_mixed(logs):
                 out.setdefault(v, []).append(str(lg.path))
         return out
 
-    def ts(lg):
-        return f"{float(lg.report.sampling['Ts_in']):.6g} s"
+    rates = sorted(float(lg.report.sampling["Ts_in"]) for lg in logs)
+    clusters = [rates[0]] if rates else []  # the first of each run of rates within MIXED_TS_TOLERANCE
+    for r in rates[1:]:
+        if r > clusters[-1] * (1 + MIXED_TS_TOLERANCE):
+            clusters.append(r)
+
+    def ts(lg):  # a time column's median step varies a little from log to log: one rate within 2 %
+        r = float(lg.report.sampling["Ts_in"])
+        return f"{max(c for c in clusters if c <= r):.6g} s" if len(clusters) > 1 else "one"
 
     checks = (("robots", lambda lg: lg.metadata.get("robot") or None), ("sampling intervals", ts),
               *((f"units of {s}", (lambda s: lambda lg: lg.units.get(s))(s)) for s in CANONICAL_SIGNALS))
