@@ -48,3 +48,9 @@ def test_the_terminations_of_a_models_json(tmp_path):
     assert load_terminations(p) == {"tilt": "maximum number of iterations reached"}
     assert design_blockers(load_models(p), terminations=load_terminations(p)) == [
         "tilt: the search did not converge (maximum number of iterations reached)"]
+
+
+def test_models_of_different_sampling_intervals_block():
+    models = {"tilt": tilt(), "motor": ProcessModel(K=0.16, T=0.05, delay=0.0, Ts=0.01)}
+    assert design_blockers(models) == [
+        "the models' sampling intervals differ (tilt 0.005 s, motor 0.01 s): one design has one sampling period"]

@@ -12,7 +12,8 @@ determine, so that a controller designed from it would be designed from noise.
 * a polynomial model's coefficient whose standard error exceeds :data:`MAX_COEFFICIENT_SE`
   times ``max(1, |value|)`` (the coefficients of a well-determined model are of order one and
   known to a fraction of that);
-* a search that ended otherwise than converged (``terminations``: ``"max_iter reached"`` ...).
+* a search that ended otherwise than converged (``terminations``: ``"max_iter reached"`` ...);
+* models of different sampling intervals (one design has one sampling period).
 """
 
 from __future__ import annotations
@@ -101,6 +102,10 @@ def design_blockers(models, *, terminations=None):
     """
     out = []
     terminations = terminations or {}
+    rates = {key: float(m.Ts) for key, m in models.items() if hasattr(m, "Ts")}
+    if len(rates) > 1 and max(rates.values()) - min(rates.values()) > 1e-9 * max(rates.values()):
+        listed = ", ".join(f"{key} {ts:g} s" for key, ts in rates.items())
+        out.append(f"the models' sampling intervals differ ({listed}): one design has one sampling period")
     for key, m in models.items():
         if isinstance(m, ProcessModel):
             out += _process_blockers(key, m)
