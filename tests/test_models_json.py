@@ -65,6 +65,11 @@ BAD = [
     (("Ts",), "0.005", "'Ts' must be a finite number >= 1e-06 and <= 10, got the string '0.005'"),
     (("Ts",), KeyError, "'Ts' is missing"),
     (("signal_levels", "u"), -5.0, "'signal_levels.u' must be a finite number > 0, got -5.0"),
+    (("models", "motor", "dealy"), 0.5, "'models.motor.dealy' is not a key of a models.json entry (did you mean "
+                                        "'delay'?)"),
+    (("models", "motor", "delay"), KeyError, "'models.motor' lacks the key 'delay'"),
+    (("models", "tilt", "noise_varaince"), 1.0, "(did you mean 'noise_variance'?)"),
+    (("TS",), 0.01, "'TS' is not a key of a models.json document (did you mean 'Ts'?)"),
 ]
 
 

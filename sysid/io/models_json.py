@@ -17,6 +17,7 @@ covariance to each), both with their validation on the estimation data.
 
 from __future__ import annotations
 
+import difflib
 import re
 from pathlib import Path
 
@@ -92,6 +93,27 @@ _POLY_STRUCTURES = ("arx", "armax", "oe", "bj", "poly")
 _NAME = re.compile(r"([abcdf])([1-9][0-9]*)")
 
 
+_POLY_KEYS = frozenset(("structure", "input", "output", "Ts", "nk", "orders", "A", "B", "C", "D", "F",
+                        "noise_variance", "parameters", "fit_percent", "fit_simulation_percent", "loss", "fpe", "aic",
+                        "bic", "n_samples", "iterations", "termination", "condition_number", "initial", "focus",
+                        "fixed_factor_B", "residuals", "files"))
+_PROCESS_KEYS = frozenset(("structure", "input", "output", "K", "T", "K_std", "T_std", "delay", "Ts",
+                           "noise_variance", "fit_percent", "residuals", "files", "iterations", "joint_fit",
+                           "covariance_joint"))
+_TOP_KEYS = frozenset(("Ts", "models", "skipped", "signal_levels", "options"))
+
+
+def _unknown_keys(path, where, d, known):
+    """A key the document does not have (a typo such as 'dealy' would otherwise leave its default)."""
+    for key in d:
+        if key not in known:
+            close = [k for k in sorted(known) if k.lower() == key.lower()] or \
+                difflib.get_close_matches(key, sorted(known), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise DocumentError(path, f"{where}.{key}" if where else key,
+                                f"is not a key of a models.json {'entry' if where else 'document'}{hint}")
+
+
 def _same_ts(a, b):
     return abs(a - b) <= 1e-9 * max(abs(a), abs(b))
 
@@ -127,6 +149,7 @@ class _Checker:
 
     def polynomial(self, e, where, row):
         mapping(e, where, path=self.path)
+        _unknown_keys(self.path, where, e, _POLY_KEYS)
         for key in ("A", "B", "C", "D", "F", "Ts", "noise_variance"):
             if key not in e:
                 self.fail(where, f"lacks the key {key!r} (a polynomial model has A, B, C, D, F, Ts, noise_variance)")
@@ -204,11 +227,12 @@ class _Checker:
         Ts = None
         for i, (w, e) in enumerate(zip(where, entries)):
             mapping(e, w, path=self.path)
+            _unknown_keys(self.path, w, e, _PROCESS_KEYS)
             if e.get("structure", "process_first_order") != "process_first_order":
                 self.fail(f"{w}.structure", f"must be 'process_first_order' (the {row.label} model is K/(Tp+1)), "
                                             f"got {describe(e['structure'])}")
             self.signals(e, w, row, i)
-            for key in ("K", "T", "Ts"):
+            for key in ("K", "T", "delay", "Ts"):
                 if key not in e:
                     self.fail(w, f"lacks the key {key!r} (a process model has K, T, delay, Ts)")
             Ks.append(self.number(e, "K", w))
@@ -310,6 +334,7 @@ def read_models_document(path):
     if not isinstance(doc["models"], dict):
         raise InputError(f"{path}: not a models.json written by identify ('models' must be an object, got "
                          f"{describe(doc['models'])})")
+    _unknown_keys(path, "", doc, _TOP_KEYS)
     check = _Checker(path, doc)
     models = check.models()
     return models, check.levels(), check.ts()
