@@ -125,7 +125,10 @@ def test_log_without_excitation_exits_2(tmp_path, capsys):
 
 def test_bad_orders_exit_2(logs, tmp_path, capsys):
     bal = str(logs["balance"][0])
-    assert identify_main([bal, "--armax", "7", "-1", "7", "3", "--out", str(tmp_path / "o")]) == 2
+    with pytest.raises(SystemExit) as exit_:  # a negative order is a usage error, before any work
+        identify_main([bal, "--armax", "7", "-1", "7", "3", "--out", str(tmp_path / "o")])
+    assert exit_.value.code == 2 and "expected a whole number from 0 to 30, got '-1'" in capsys.readouterr().err
+    assert identify_main([bal, "--armax", "7", "1", "7", "3", "--out", str(tmp_path / "o")]) == 2
     assert "nb must be >= 2" in capsys.readouterr().err  # the tilt model's known zero takes one coefficient
     assert identify_main([bal, "--armax", "7", "0", "7", "3", "--no-tilt-zero", "--out", str(tmp_path / "o")]) == 2
     assert "nb must be >= 1" in capsys.readouterr().err
