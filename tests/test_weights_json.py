@@ -44,7 +44,7 @@ def test_a_sound_document_loads(tmp_path):
 ])
 def test_a_bad_value_is_refused_naming_its_json_path(path, value, says):
     with pytest.raises(InputError) as exc:
-        check_weights_document(changed_document(doc(), path, value), "u.json")
+        check_weights_document(changed_document(doc(), path, value), path="u.json")
     assert str(exc.value).startswith("u.json: ") and says in str(exc.value), str(exc.value)
 
 

@@ -435,7 +435,7 @@ def _out_of_place(arrival):
     return n - lis
 
 
-def _gap_index(steps, options, cuts=()):
+def _gap_index(steps, options, *, cuts=()):
     """From sample-index steps between kept samples, return (missing, filled, breaks).
 
     ``steps[i]`` is the number of sample periods between kept sample ``i``

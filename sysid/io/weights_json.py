@@ -62,7 +62,7 @@ def _entry(path, where, w):
             raise DocumentError(path, f"{where}.envelope", f"has {len(e)} values for {len(f)} frequencies")
 
 
-def check_weights_document(doc, path=None):
+def check_weights_document(doc, *, path=None):
     """Raise :class:`~sysid.io.jsondoc.DocumentError` unless ``doc`` is an uncertainty.json document
     (module docstring); ``path``: the file named in the messages."""
     mapping(doc, "", path=path)
@@ -85,5 +85,5 @@ def load_weights(path):
     document, as :func:`sysid.analysis.robust_stability` and :func:`sysid.synthesis.synthesize` take
     it."""
     doc = read_json(path, what=WHAT)
-    check_weights_document(doc, path)
+    check_weights_document(doc, path=path)
     return doc
