@@ -350,6 +350,22 @@ def _delay(text):
     return v
 
 
+def _check_min_segment(args):
+    """A --min-segment shorter than the samples the model orders need per segment is bad input: such a
+    segment would be read as used and then left out of every fit (the fits need more samples than the
+    longest lag of their regressors)."""
+    na, nb, nc, nk = args.armax
+    tilt = max(na, nb + nk - 1 + (1 if args.tilt_zero_at_one else 0), nc, 1)  # the known zero adds a lag
+    bnb, bnc, bnd, bnf, bnk = args.bj
+    wheel = max(bnb + bnk - 1, bnc, bnd, bnf, 1)
+    need = max(tilt, wheel) + 1
+    if args.min_segment < need * args.Ts * (1 - 1e-9):
+        raise InputError(f"--min-segment {args.min_segment:g} is shorter than the {need} samples ({need * args.Ts:g} s "
+                         f"at --Ts {args.Ts:g}) the model orders need per segment (--armax {na} {nb} {nc} {nk}, --bj "
+                         f"{bnb} {bnc} {bnd} {bnf} {bnk}): such a segment would be read and then left out of every "
+                         f"fit; give --min-segment {need * args.Ts:g} or more")
+
+
 def _identify_options(args):
     d = IdentifyOptions()
     display = None
@@ -360,6 +376,7 @@ def _identify_options(args):
             if bar is not None:
                 bar.close()  # a progress bar drawn in place ends before the search's lines
             print(f"  {msg}", file=sys.stderr)
+    _check_min_segment(args)
     for option, delay in (("--yaw-delay", args.yaw_delay), ("--motor-delay", args.motor_delay)):
         if delay != "estimate" and delay > MAX_DELAY_SAMPLES * args.Ts * (1 + 1e-9):
             raise InputError(f"{option} {delay:g} is more than {MAX_DELAY_SAMPLES} samples at --Ts {args.Ts:g} "

@@ -324,3 +324,12 @@ def test_a_delay_longer_than_a_models_json_holds_is_refused(tmp_path, faulty_log
                           "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: --motor-delay 0.5 is more than 200 samples at --Ts 0.001") and not out.exists()
+
+
+def test_a_min_segment_shorter_than_the_orders_need_is_refused(tmp_path, faulty_log, capsys):
+    # issue 25 item 14: --min-segment 0.05 was accepted and refused only after the work
+    out = tmp_path / "o"
+    assert identify_main([str(faulty_log), "--min-segment", "0.05", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --min-segment 0.05 is shorter than the 11 samples (0.055 s at --Ts 0.005) the model "
+                          "orders need per segment") and not out.exists(), err
