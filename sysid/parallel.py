@@ -56,7 +56,7 @@ def _caller_filters():
     for f in warnings.filters:
         try:
             pickle.dumps(f)
-        except Exception:  # noqa: BLE001 - a category of a module the worker cannot import
+        except Exception:  # noqa: BLE001, S112 - a category of a module the worker cannot import: left out
             continue
         out.append(f)
     return tuple(out)

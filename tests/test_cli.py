@@ -307,8 +307,8 @@ def test_simulate_sizes_are_bounded_before_any_work(tmp_path, capsys, flag, valu
 
 
 def test_the_simulators_library_bounds_are_its_own():
-    from sysid.sim import ExperimentConfig, simulate
     from sysid.errors import InputError
+    from sysid.sim import ExperimentConfig, simulate
 
     for seconds in (0.001, 1e6, float("nan")):
         with pytest.raises(InputError, match="seconds must be from 0.01 "):

@@ -818,7 +818,7 @@ def test_a_fifo_is_read_once_and_one_without_a_writer_is_refused(tmp_path, monke
     import os
     import threading
 
-    import sysid.io.parse as parse
+    from sysid.io import parse
 
     src = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)])
     fifo = tmp_path / "log.fifo"
@@ -844,7 +844,7 @@ def test_a_log_piped_into_dev_stdin_is_read(tmp_path):
 
     src = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)])
     done = subprocess.run([sys.executable, "-m", "sysid", "inspect", "/dev/stdin", "--jobs", "2"],
-                          input=src.read_bytes(), capture_output=True, timeout=120)
+                          input=src.read_bytes(), capture_output=True, timeout=120, check=False)
     assert done.returncode == 0, done.stderr
     assert b"/dev/stdin" in done.stdout and b"400" in done.stdout and not done.stderr
 
@@ -854,7 +854,7 @@ def test_a_log_changed_while_it_is_read_is_refused(tmp_path, monkeypatch, change
     # issue 25 item 9: a log changed or truncated while it was read was taken as it was
     import os
 
-    import sysid.io.parse as parse
+    from sysid.io import parse
 
     p = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)])
     real_scan = parse._scan

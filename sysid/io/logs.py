@@ -1000,8 +1000,11 @@ def _refuse_mixed(logs):
         r = float(lg.report.sampling["Ts_in"])
         return f"{max(c for c in clusters if c <= r):.6g} s" if len(clusters) > 1 else "one"
 
+    def unit(signal):
+        return lambda lg: lg.units.get(signal)
+
     checks = (("robots", lambda lg: lg.metadata.get("robot") or None), ("sampling intervals", ts),
-              *((f"units of {s}", (lambda s: lambda lg: lg.units.get(s))(s)) for s in CANONICAL_SIGNALS))
+              *((f"units of {s}", unit(s)) for s in CANONICAL_SIGNALS))
     for what, value in checks:
         found = groups(value)
         if len(found) > 1:
