@@ -45,8 +45,10 @@ from .estimate.spec import FOCUS, INITIAL, OFFSETS
 from .identify import DETREND, IdentifyOptions, identify, validate_models
 from .io import ReadOptions, read_logs
 from .io.logs import FILL_METHODS
-from .io.models_json import load_models, load_models_from_identification, load_signal_levels
-from .io.output import MARKER, check_out_dir, figure_png, write_results
+from .io.models_json import MAX_DELAY_SAMPLES, load_models_from_identification, read_models_document
+from .io.jsondoc import read_json
+from .io.weights_json import load_weights
+from .io.output import MARKER, check_out_dir, figure_png, to_jsonable, write_results
 from .parallel import AUTO_JOBS_MAX, CONNECT_TIMEOUT, IDENTIFY_PRELOAD, DaskMap, ProcessMap, auto_jobs, take_prestarted
 from .progress import Stage
 from .report import render, render_report
@@ -55,6 +57,7 @@ from .synthesis import synthesize
 from .report.html import ANTI_WINDUP_FIGURE, DOCUMENTS, report_from_folder
 from .signals import EXPERIMENTS
 from .sim import ROBOTS, SAMPLE_FAULTS, ExperimentConfig, simulate
+from .sim.experiment import MAX_SECONDS, MAX_SEED
 from .sim.excitation import KINDS as EXCITATIONS
 from .sim.link import NO_FAULTS
 from .uncertainty import DOMAINS as WEIGHT_DOMAINS
@@ -109,7 +112,8 @@ def _add_work_args(p, what):
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help=f"{what} on the Dask cluster of this scheduler (tcp://HOST:PORT; needs pip install "
                         "sysid[dask], and the workers must see the logs at the same paths)")
-    p.add_argument("--scheduler-timeout", type=_POSITIVE, default=CONNECT_TIMEOUT, metavar="SECONDS",
+    p.add_argument("--scheduler-timeout", type=_number(low=0.0, high=600.0, low_open=True), default=CONNECT_TIMEOUT,
+                   metavar="SECONDS",
                    help=f"how long to wait for the scheduler to answer (default {CONNECT_TIMEOUT:g})")
     p.add_argument("--progress", dest="progress_mode", choices=PROGRESS_MODES, default="auto",
                    help="the stages' progress on stderr: auto (default) a bar when stderr is a terminal and "
@@ -136,25 +140,33 @@ def _work_map(args, *preload):
     return contextlib.nullcontext()
 
 
-def _add_ingest_args(p):
+def _add_ingest_args(p, *, ts_of_models=False):
+    """The logs and the reader's options (``ts_of_models``: --Ts defaults to the models', validate)."""
     d = ReadOptions()
     p.add_argument("logs", nargs="*", type=_PATH, metavar="LOGS",
                    help="log files (canonical CSV, or foreign with --schema); required, here or as logs = [...] "
                         "in the --config file")
     p.add_argument("--schema", type=_PATH, metavar="FILE",
                    help="TOML schema mapping a foreign log onto the canonical signals")
-    p.add_argument("--Ts", type=_TS, default=d.Ts, help=f"target sampling interval in seconds (default {d.Ts:g})")
+    if ts_of_models:
+        p.add_argument("--Ts", type=_TS, default=None,
+                       help="sampling interval the logs are read at, seconds (default and only value: the models' Ts)")
+    else:
+        p.add_argument("--Ts", type=_TS, default=d.Ts, help=f"target sampling interval in seconds (default {d.Ts:g})")
     p.add_argument("--min-segment", type=_SECONDS, default=d.min_segment_s, metavar="SECONDS",
                    help=f"segments shorter than this are reported and not used (default {d.min_segment_s})")
     p.add_argument("--fill-gaps", choices=FILL_METHODS, default=d.fill_gaps,
                    help=f"fill short gaps by linear interpolation (default: {d.fill_gaps}, never interpolate)")
-    p.add_argument("--max-fill", type=int, default=d.max_fill, metavar="N",
+    p.add_argument("--max-fill", type=_whole(low=1, high=MAX_FILL), default=d.max_fill, metavar="N",
                    help=f"largest gap, in missing samples, that --fill-gaps linear fills (default {d.max_fill})")
+    p.add_argument("--allow-mixed", action="store_true",
+                   help="pool logs of different robots ('# robot:'), sampling intervals or units in one run (by "
+                        "default they are refused, naming the files)")
 
 
 def _ingest(args):
     options = ReadOptions(Ts=args.Ts, min_segment_s=args.min_segment, fill_gaps=args.fill_gaps,
-                          max_fill=args.max_fill)
+                          max_fill=args.max_fill, allow_mixed=args.allow_mixed)
     return read_logs(args.logs, schema=args.schema, options=options, map=getattr(args, "work_map", None),
                      progress=getattr(args, "on_progress", None))
 
@@ -250,6 +262,8 @@ def _models_file(path):
         raise InputError(f"{p}: is a folder, {expected}{hint}")
     if not p.exists():
         raise InputError(f"{p}: no such file ({expected})")
+    if not p.is_file():  # a pipe or a FIFO: the file is read by more than one command (design, analyze)
+        raise InputError(f"{p}: is not a regular file (a pipe, FIFO or device); {expected}")
     try:
         with open(p, "rb"):
             pass
@@ -259,18 +273,11 @@ def _models_file(path):
 
 
 def _load_models(path):
-    """The models and signal levels of a models.json; anything else is bad input (exit 2)."""
+    """The models and signal levels of a models.json, every value checked as it is read
+    (:func:`sysid.io.models_json.read_models_document`); anything else is bad input (exit 2)."""
     p = _models_file(path)
-    try:
-        return load_models(p), load_signal_levels(p)
-    except InputError as exc:
-        if str(p) in str(exc):
-            raise
-        raise InputError(f"{p}: {exc}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{p}: not UTF-8 text, expected a models.json written by identify") from None
-    except (AttributeError, TypeError, ValueError, IndexError, KeyError) as exc:
-        raise InputError(f"{p}: not a models.json written by identify (unexpected content: {exc})") from None
+    models, levels, _ = read_models_document(p)
+    return models, levels
 
 
 def _cmd_inspect(args, out):
@@ -306,17 +313,57 @@ _TS = _number(low=1e-6, high=10.0)  # 1 MHz to 0.1 Hz: what a robot's DSP stream
 _GAIN_ALLOWANCE = _number(low=0.0, high=1.0, high_open=True)  # a relative gain spread, below 1
 
 
+def _whole(*, low, high):
+    """argparse type: a whole number in [low, high]."""
+    def convert(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"expected a whole number from {low} to {high}, got {text!r}")
+        return v
+    return convert
+
+
+MAX_ORDER = 30  # of a polynomial of --armax / --bj (the defaults are at most 7; the fits' cost grows as its cube)
+MAX_ITER = 10_000  # --max-iter (the default is 50)
+MAX_FILL = 1_000  # --max-fill, samples (the default is 2)
+_ORDER = _whole(low=0, high=MAX_ORDER)
+
+
+MAX_DELAY = 1.0  # seconds of a delay option: an actuation delay of a balancing robot (and at most
+# MAX_DELAY_SAMPLES samples at --Ts, as a models.json holds: see _identify_options)
+
+
 def _delay(text):
-    """argparse type of a delay option: seconds >= 0 or 'estimate'."""
+    """argparse type of a delay option: seconds from 0 to MAX_DELAY, or 'estimate'."""
     if text == "estimate":
         return text
+    expected = f"expected seconds from 0 to {MAX_DELAY:g} or 'estimate', got {text!r}"
     try:
         v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds >= 0 or 'estimate', got {text!r}") from None
-    if not v >= 0:
-        raise argparse.ArgumentTypeError(f"expected seconds >= 0 or 'estimate', got {text!r}")
+        raise argparse.ArgumentTypeError(expected) from None
+    if not 0 <= v <= MAX_DELAY:  # (NaN and inf too: each sample of delay is a coefficient of the model)
+        raise argparse.ArgumentTypeError(expected)
     return v
+
+
+def _check_min_segment(args):
+    """A --min-segment shorter than the samples the model orders need per segment is bad input: such a
+    segment would be read as used and then left out of every fit (the fits need more samples than the
+    longest lag of their regressors)."""
+    na, nb, nc, nk = args.armax
+    tilt = max(na, nb + nk - 1 + (1 if args.tilt_zero_at_one else 0), nc, 1)  # the known zero adds a lag
+    bnb, bnc, bnd, bnf, bnk = args.bj
+    wheel = max(bnb + bnk - 1, bnc, bnd, bnf, 1)
+    need = max(tilt, wheel) + 1
+    if args.min_segment < need * args.Ts * (1 - 1e-9):
+        raise InputError(f"--min-segment {args.min_segment:g} is shorter than the {need} samples ({need * args.Ts:g} s "
+                         f"at --Ts {args.Ts:g}) the model orders need per segment (--armax {na} {nb} {nc} {nk}, --bj "
+                         f"{bnb} {bnc} {bnd} {bnf} {bnk}): such a segment would be read and then left out of every "
+                         f"fit; give --min-segment {need * args.Ts:g} or more")
 
 
 def _identify_options(args):
@@ -329,6 +376,12 @@ def _identify_options(args):
             if bar is not None:
                 bar.close()  # a progress bar drawn in place ends before the search's lines
             print(f"  {msg}", file=sys.stderr)
+    _check_min_segment(args)
+    for option, delay in (("--yaw-delay", args.yaw_delay), ("--motor-delay", args.motor_delay)):
+        if delay != "estimate" and delay > MAX_DELAY_SAMPLES * args.Ts * (1 + 1e-9):
+            raise InputError(f"{option} {delay:g} is more than {MAX_DELAY_SAMPLES} samples at --Ts {args.Ts:g} "
+                             f"(at most {MAX_DELAY_SAMPLES * args.Ts:g} s: each sample of delay is a coefficient of "
+                             "the model and a state of the design)")
     pem = replace(d.pem, max_iter=args.max_iter, tol=args.tol, initial=args.initial, focus=args.focus,
                   offsets=args.offsets, display=display)
     return replace(d, armax=tuple(args.armax), bj=tuple(args.bj), yaw_delay=args.yaw_delay,
@@ -582,6 +635,53 @@ def _select_backend():
     matplotlib.use("Agg")  # the CLI writes files and opens no window; the library leaves the backend alone
 
 
+def _controller_document(path):
+    """A controller.json read and checked as export-c checks it: its keys and shapes, and its state space
+    the one its gains and realisations make (:func:`sysid.export.c.check_controller_document`)."""
+    from .export.c import check_controller_document
+
+    doc = read_json(path, what="a controller.json written by identify or sysid design")
+    try:
+        check_controller_document(doc)
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
+    return doc
+
+
+def _first_difference(saved, again, where=""):
+    """Where the document ``saved`` differs from ``again`` (the controller rebuilt from the models), in
+    its numbers and flags (the text of notes is not compared): ``"'K_phidot[0][1]' is 1.5, the rebuilt
+    controller's 1.2"``, or None."""
+    if isinstance(saved, dict) and isinstance(again, dict):
+        for key in saved.keys() | again.keys():
+            sub = f"{where}.{key}" if where else key
+            if key not in saved or key not in again:
+                if isinstance(saved.get(key, again.get(key)), str):
+                    continue
+                return f"'{sub}' is {'missing' if key not in saved else 'not in the rebuilt controller'}"
+            found = _first_difference(saved[key], again[key], sub)
+            if found is not None:
+                return found
+        return None
+    if isinstance(saved, list) and isinstance(again, list):
+        if len(saved) != len(again):
+            return f"'{where}' has {len(saved)} entries, the rebuilt controller {len(again)}"
+        for i, (a, b) in enumerate(zip(saved, again)):
+            found = _first_difference(a, b, f"{where}[{i}]")
+            if found is not None:
+                return found
+        return None
+    if isinstance(saved, str) and isinstance(again, str):
+        return None
+    numeric = (int, float)
+    if isinstance(saved, bool) or isinstance(again, bool) or not (isinstance(saved, numeric)
+                                                                   and isinstance(again, numeric)):
+        return None if saved == again else f"'{where}' is {saved!r}, the rebuilt controller's {again!r}"
+    if saved == again or np.isclose(saved, again, rtol=1e-9, atol=1e-12):
+        return None
+    return f"'{where}' is {saved:.6g}, the rebuilt controller's {again:.6g}"
+
+
 def _cmd_analyze(args, out):
     """``sysid analyze DIR``: the analysis of a result folder's design (its controller.json,
     models.json and, when present, uncertainty.json)."""
@@ -591,17 +691,14 @@ def _cmd_analyze(args, out):
     target = args.out or str(folder)
     check_out_dir(target, mode="update")
     models, levels = _load_models(str(folder / "models.json"))
-    try:
-        doc = json.loads((folder / "controller.json").read_text(encoding="utf-8"))
-        preset, u_limit, saved = doc["preset"], doc["options"]["u_limit"], np.asarray(doc["state_space"]["A"], float)
-    except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{folder / 'controller.json'}: not a controller.json written by sysid ({exc})") from None
+    doc = _controller_document(folder / "controller.json")
+    preset, u_limit = doc["preset"], doc["options"]["u_limit"]
     if preset not in PRESETS + SYNTHESIS_METHODS:
         raise InputError(f"{folder / 'controller.json'}: a '{preset}' design cannot be rebuilt from the models; "
                          f"analyze takes designs of the presets {', '.join(PRESETS + SYNTHESIS_METHODS)}")
     weights = None
     if (folder / "uncertainty.json").is_file():
-        weights = json.loads((folder / "uncertainty.json").read_text(encoding="utf-8"))
+        weights = load_weights(folder / "uncertainty.json")
     if preset in SYNTHESIS_METHODS:
         args.synthesis, args.u_limit = preset, u_limit
         _check_design_options(args)
@@ -611,10 +708,10 @@ def _cmd_analyze(args, out):
         cas = design_cascade(models, preset=preset, levels=levels, u_limit=u_limit,
                              yaw_structure=o.get("yaw_structure"), wheel_radius=o.get("wheel_radius"),
                              track_width=o.get("track_width"))
-    again = np.asarray(cas.to_dict()["state_space"]["A"], float)
-    if again.shape != saved.shape or not np.allclose(again, saved, rtol=1e-9, atol=1e-12):
+    differs = _first_difference(doc, json.loads(json.dumps(to_jsonable(cas.to_dict()))))
+    if differs is not None:
         raise InputError(f"{folder / 'controller.json'}: its controller is not the one these models and the "
-                         f"'{preset}' preset give (was it edited, or designed from other models?)")
+                         f"'{preset}' preset give ({differs}; was it edited, or designed from other models?)")
     files = {}
     analysis = _analysis_into(cas, weights, args, files, out)
     if analysis is None:
@@ -740,10 +837,24 @@ def _cmd_design(args, out):
     return 0
 
 
+def _models_ts(args, models):
+    """The sampling interval validate reads the logs at: the models' (one Ts, checked when they are
+    loaded); a --Ts that differs from it is bad input (the models' fit would be scored on another
+    time scale)."""
+    if not models:
+        return ReadOptions().Ts if args.Ts is None else args.Ts
+    Ts = next(iter(models.values())).Ts
+    if args.Ts is not None and abs(args.Ts - Ts) > 1e-9 * Ts:
+        raise InputError(f"--Ts {args.Ts:g} differs from the sampling interval of the models in {args.models} "
+                         f"(Ts = {Ts:g} s): they are validated on logs read at their own Ts (leave --Ts out)")
+    return Ts
+
+
 def _cmd_validate(args, out):
     if args.out:
         check_out_dir(args.out, mode="update")
     models, _ = _load_models(args.models)
+    args.Ts = _models_ts(args, models)
     with _work_map(args, "sysid.io.logs") as args.work_map:
         dataset = _ingest(args)
     print(dataset.report.summary(), file=out)
@@ -792,9 +903,9 @@ def _add_design_args(p):
 
 def _add_fit_args(p):
     d, w = IdentifyOptions(), UncertaintyOptions()
-    p.add_argument("--armax", type=int, nargs=4, default=d.armax, metavar=("NA", "NB", "NC", "NK"),
+    p.add_argument("--armax", type=_ORDER, nargs=4, default=d.armax, metavar=("NA", "NB", "NC", "NK"),
                    help=f"orders of the tilt ARMAX u -> phi_dot (default {' '.join(map(str, d.armax))})")
-    p.add_argument("--bj", type=int, nargs=5, default=d.bj, metavar=("NB", "NC", "ND", "NF", "NK"),
+    p.add_argument("--bj", type=_ORDER, nargs=5, default=d.bj, metavar=("NB", "NC", "ND", "NF", "NK"),
                    help=f"orders of the wheel BJ phi_dot -> theta_dot (default {' '.join(map(str, d.bj))})")
     p.add_argument("--no-tilt-zero", action="store_false", dest="tilt_zero_at_one", default=d.tilt_zero_at_one,
                    help="fit the tilt ARMAX without its known zero at z = 1 (default: the zero is held fixed)")
@@ -809,9 +920,9 @@ def _add_fit_args(p):
                         "estimated with the models, see --offsets; constant: the mean, as MATLAB's detrend)")
     p.add_argument("--offsets", choices=OFFSETS, default=d.pem.offsets,
                    help=f"a constant offset per segment estimated jointly with every model (default {d.pem.offsets})")
-    p.add_argument("--max-iter", type=int, default=d.pem.max_iter,
+    p.add_argument("--max-iter", type=_whole(low=0, high=MAX_ITER), default=d.pem.max_iter,
                    help=f"maximum PEM iterations (default {d.pem.max_iter})")
-    p.add_argument("--tol", type=float, default=d.pem.tol,
+    p.add_argument("--tol", type=_number(low=0.0, high=1.0), default=d.pem.tol,
                    help="relative loss decrease that stops the search (default: 0.01/N, the remaining "
                         "step below 0.1 standard deviations)")
     p.add_argument("--initial", choices=INITIAL, default=d.pem.initial,
@@ -828,7 +939,7 @@ def _add_fit_args(p):
     p.add_argument("--weight-order", type=int, choices=(1, 2, 3), default=w.order,
                    help=f"order of the weights (default {w.order})")
     p.add_argument("--weight-domain", choices=WEIGHT_DOMAINS, default=w.domain, help=f"(default {w.domain})")
-    p.add_argument("--confidence", type=float, default=w.confidence,
+    p.add_argument("--confidence", type=_number(low=0.0, high=1.0, low_open=True, high_open=True), default=w.confidence,
                    help=f"quantile of the sampled model errors the envelope keeps (default {w.confidence:g})")
 
 
@@ -855,14 +966,17 @@ def _cmd_simulate(args, out):
 def _add_simulate_args(p):
     d = ExperimentConfig()
     p.add_argument("--experiment", choices=EXPERIMENTS, default=d.experiment)
-    p.add_argument("--seconds", type=_POSITIVE, default=d.seconds)
-    p.add_argument("--seed", type=int, default=1)
+    shortest = ReadOptions().min_segment_s  # a log shorter than the reader's default segment has nothing to identify
+    p.add_argument("--seconds", type=_number(low=shortest, high=MAX_SECONDS), default=d.seconds,
+                   help=f"length of the experiment, {shortest:g} to {MAX_SECONDS:g} s (default {d.seconds:g})")
+    p.add_argument("--seed", type=_whole(low=0, high=MAX_SEED), default=1,
+                   help="seed of the sensors, the excitation and the link (a whole number >= 0; default 1)")
     p.add_argument("--robot", choices=tuple(ROBOTS), default=d.robot)
     p.add_argument("--faults", action="store_true", help="Bluetooth link faults as in the sample logs")
     p.add_argument("--excitation", choices=EXCITATIONS, default=d.excitation)
     p.add_argument("--amplitude", type=_number(low=0.0, high=1e6), default=d.amplitude,
                    help=f"excitation amplitude, duty (default {d.amplitude:g})")
-    p.add_argument("--band", type=float, nargs=2, default=d.band, metavar=("LOW", "HIGH"),
+    p.add_argument("--band", type=_number(low=0.0, high=1.0), nargs=2, default=d.band, metavar=("LOW", "HIGH"),
                    help=f"excitation band as fractions of Nyquist (default {' '.join(f'{b:g}' for b in d.band)})")
     p.add_argument("--out", type=_PATH, default=".", metavar="DIR", help="output folder (default .)")
 
@@ -943,7 +1057,7 @@ def build_parser():
     commands["validate"] = p = sub.add_parser("validate", help="fit %% and residual tests of saved models on "
                                                                "(new) logs")
     p.add_argument("models", help="models.json written by identify")
-    _add_ingest_args(p)
+    _add_ingest_args(p, ts_of_models=True)
     p.add_argument("--out", type=_PATH, metavar="DIR", help="also write DIR/validation.json")
     _add_work_args(p, "read the logs")
     p.set_defaults(func=_cmd_validate)

@@ -142,10 +142,13 @@ def test_a_sampling_interval_out_of_range_is_bad_input(tmp_path, ts, capsys):
 
 
 @pytest.mark.parametrize("flag,value", [("--u-limit", "-3"), ("--u-limit", "inf"), ("--min-segment", "nan"),
-                                        ("--min-segment", "-1")])
+                                        ("--min-segment", "-1"), ("--armax", "700 7 7 3"), ("--bj", "3 3 3 -7 1"),
+                                        ("--max-iter", "100000000"), ("--max-fill", "0"), ("--confidence", "7"),
+                                        ("--tol", "nan"), ("--motor-delay", "inf"), ("--yaw-delay", "1e6"),
+                                        ("--scheduler-timeout", "1e11")])
 def test_numeric_options_are_checked_before_any_work(tmp_path, faulty_log, capsys, flag, value):
     with pytest.raises(SystemExit) as exit_:
-        identify_main([str(faulty_log), flag, value, "--out", str(tmp_path / "o")])
+        identify_main([str(faulty_log), flag, *value.split(), "--out", str(tmp_path / "o")])
     assert exit_.value.code == 2
     assert flag in capsys.readouterr().err and not (tmp_path / "o").exists()
 
@@ -287,3 +290,48 @@ def test_too_short_logs_of_one_experiment_are_named_beside_good_ones(tmp_path, c
     assert "identify: design failed: no tilt model" in capsys.readouterr().err
     doc = json.loads((out / "models.json").read_text())
     assert {s["model"]: s["reason"] for s in doc["skipped"]}["tilt"].startswith(f"balance log too short ({short}")
+
+
+@pytest.mark.parametrize("flag, value, says", [
+    ("--seconds", "0.001", "expected a finite number >= 1 and <= 3600"),
+    ("--seconds", "1e6", "expected a finite number >= 1 and <= 3600"),
+    ("--seed", "-1", "expected a whole number from 0 to"),
+    ("--seed", "1.5", "expected a whole number"),
+    ("--band", "0 3", "expected a finite number >= 0 and <= 1"),
+])
+def test_simulate_sizes_are_bounded_before_any_work(tmp_path, capsys, flag, value, says):
+    argv = ["simulate", flag, *value.split(), "--out", str(tmp_path / "o")]
+    with pytest.raises(SystemExit) as exit_:
+        main(argv + ["-q"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert says in err and err.count("\n") == 1 and not (tmp_path / "o").exists(), err
+
+
+def test_the_simulators_library_bounds_are_its_own():
+    from sysid.errors import InputError
+    from sysid.sim import ExperimentConfig, simulate
+
+    for seconds in (0.001, 1e6, float("nan")):
+        with pytest.raises(InputError, match="seconds must be from 0.01 "):
+            ExperimentConfig(seconds=seconds)
+    with pytest.raises(InputError, match="seed must be a whole number from 0"):
+        simulate(ExperimentConfig(seconds=1.0), seed=-1)
+
+
+def test_a_delay_longer_than_a_models_json_holds_is_refused(tmp_path, faulty_log, capsys):
+    # identify must not write a models.json its own loader refuses (at most 200 samples of delay)
+    out = tmp_path / "o"
+    assert identify_main([str(faulty_log), "--Ts", "0.001", "--min-segment", "0.1", "--motor-delay", "0.5",
+                          "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --motor-delay 0.5 is more than 200 samples at --Ts 0.001") and not out.exists()
+
+
+def test_a_min_segment_shorter_than_the_orders_need_is_refused(tmp_path, faulty_log, capsys):
+    # issue 25 item 14: --min-segment 0.05 was accepted and refused only after the work
+    out = tmp_path / "o"
+    assert identify_main([str(faulty_log), "--min-segment", "0.05", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --min-segment 0.05 is shorter than the 11 samples (0.055 s at --Ts 0.005) the model "
+                          "orders need per segment") and not out.exists(), err

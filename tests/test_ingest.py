@@ -1,5 +1,7 @@
 """Canonical log reader: every link fault on hand-made logs, counted exactly."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -738,3 +740,161 @@ def test_a_run_of_blank_lines_is_one_entry_of_the_report(tmp_path):
     assert d["corrupt_lines"][1] == {"line": 104, "reason": "empty line", "through": 50103}
     assert FileReport.from_dict(d).corrupt == 50001
     check_accounting(r)
+
+
+@pytest.mark.parametrize("meta_a, meta_b, ts_b, what", [
+    ((("robot", "nxtway_gs"),), (("robot", "mini_segway"),), "0.005", "robots"),
+    ((), (), "0.01", "sampling intervals"),
+    ((("unit_u1", "duty"),), (("unit_u1", "V"),), "0.005", "units of u1"),
+])
+def test_logs_of_different_robots_rates_or_units_are_not_pooled_silently(tmp_path, meta_a, meta_b, ts_b, what):
+    a = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)], extra_meta=meta_a)
+    b = make_log(tmp_path / "b.csv", [row(k, k, Ts=float(ts_b), bump=0.1) for k in range(400)], Ts=ts_b,
+                 extra_meta=meta_b)
+    with pytest.raises(InputError) as exc:
+        read_logs([a, b], options=OPT)
+    says = str(exc.value)
+    assert says.startswith(f"logs of different {what} in one run (") and str(a) in says and str(b) in says, says
+    assert "--allow-mixed" in says
+    assert len(read_logs([a, b], options=replace(OPT, allow_mixed=True)).logs) == 2
+    # a log that does not say (no '# robot:') is not counted as another robot
+    c = make_log(tmp_path / "c.csv", [row(k, k, bump=0.2) for k in range(400)])
+    assert len(read_logs([a, c], options=OPT).logs) == 2
+
+
+def test_identify_refuses_two_robots_naming_the_files(tmp_path, capsys):
+    from sysid.cli import identify_main
+
+    a = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)], extra_meta=(("robot", "nxtway_gs"),))
+    b = make_log(tmp_path / "b.csv", [row(k, k, bump=0.1) for k in range(400)], extra_meta=(("robot", "mini_segway"),))
+    assert identify_main([str(a), str(b), "--out", str(tmp_path / "o"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: logs of different robots in one run (nxtway_gs: {a}; mini_segway: {b})")
+    assert not (tmp_path / "o").exists()
+
+
+def _with_times(path, t, *, Ts="0.005"):
+    lines = []
+    for k, tk in enumerate(t):
+        fields = row(k % 65536, k).split(",")
+        fields[1] = f"{tk:.6f}"
+        lines.append(",".join(fields))
+    return make_log(path, lines, Ts=Ts)
+
+
+def test_a_jittery_time_column_without_ts_is_refused_not_turned_into_samples(tmp_path):
+    # issue 25 item 7: consecutive counters, time steps of 1-12 periods: the median (35 ms) made
+    # 6,000 packets 42,000 samples
+    t = np.cumsum(np.random.default_rng(0).integers(1, 13, 6000)) * 0.005
+    p = _with_times(tmp_path / "j.csv", t, Ts=None)
+    with pytest.raises(LogFormatError) as exc:
+        read_log(p, options=OPT)
+    says = str(exc.value)
+    assert says.startswith(f"{p}: column 't': gives no one sampling interval: its steps per packet range from 0.005 "
+                           "to 0.06 s") and "give the sampling interval as a '# Ts: <seconds>'" in says, says
+
+
+def test_clock_jumps_and_freezes_are_reported_and_the_counter_believed(tmp_path):
+    # issue 25 item 9: t goes back 1 s once, and stands still for 500 rows
+    t = np.arange(6000) * 0.005
+    t[3000:] -= 1.0
+    t[4000:4500] = t[4000]
+    lg = read_log(_with_times(tmp_path / "c.csv", t), options=OPT)
+    s = lg.report.sampling
+    assert s["ok"] is False and s["t_backward_steps"] == 1 and s["t_frozen_steps"] == 499
+    w = "\n".join(lg.report.warnings)
+    assert "column 't' goes back against the packet counter (1 step(s), first at line 3004, by up to 0.995 s)" in w
+    assert "column 't' stands still against the packet counter (499 step(s), first at line 4005; the longest " \
+           "for 500 rows from line 4004)" in w
+    # the samples are the counter's: 6000 in one segment, nothing lost or moved
+    assert lg.report.kept == 6000 and lg.report.missing_samples == 0 and len(lg.segments) == 1
+    # a sound time column says nothing
+    sound = read_log(_with_times(tmp_path / "s.csv", np.arange(6000) * 0.005), options=OPT).report
+    assert sound.sampling["ok"] is True and not sound.warnings
+
+
+def test_a_fifo_is_read_once_and_one_without_a_writer_is_refused(tmp_path, monkeypatch):
+    # issue 25 item 13: "cannot be read (None)" (a seek on a pipe), and a FIFO without a writer hung
+    import os
+    import threading
+
+    from sysid.io import parse
+
+    src = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)])
+    fifo = tmp_path / "log.fifo"
+    os.mkfifo(fifo)
+
+    def write():
+        with open(fifo, "wb") as fh:
+            fh.write(src.read_bytes())
+
+    writer = threading.Thread(target=write)
+    writer.start()
+    ds = read_logs([fifo], options=OPT)
+    writer.join()
+    assert ds.report.files[0].kept == 400 and ds.logs[0].path == str(fifo)
+    monkeypatch.setattr(parse, "PIPE_WAIT", 0.3)
+    with pytest.raises(LogFormatError, match=r"log\.fifo: is a pipe or FIFO that nobody wrote to within 0\.3 s"):
+        read_logs([fifo], options=OPT)
+
+
+def test_a_log_piped_into_dev_stdin_is_read(tmp_path):
+    import subprocess
+    import sys
+
+    src = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)])
+    done = subprocess.run([sys.executable, "-m", "sysid", "inspect", "/dev/stdin", "--jobs", "2"],
+                          input=src.read_bytes(), capture_output=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    assert b"/dev/stdin" in done.stdout and b"400" in done.stdout and not done.stderr
+
+
+@pytest.mark.parametrize("change", ["append", "truncate"])
+def test_a_log_changed_while_it_is_read_is_refused(tmp_path, monkeypatch, change):
+    # issue 25 item 9: a log changed or truncated while it was read was taken as it was
+    import os
+
+    from sysid.io import parse
+
+    p = make_log(tmp_path / "a.csv", [row(k, k) for k in range(400)])
+    real_scan = parse._scan
+
+    def scan_then_change(path, fh):
+        out = real_scan(path, fh)
+        if change == "append":
+            with open(p, "a") as other:
+                other.write(row(400, 400) + "\n")
+        else:
+            os.truncate(p, p.stat().st_size // 2)
+        return out
+
+    monkeypatch.setattr(parse, "_scan", scan_then_change)
+    with pytest.raises(LogFormatError, match=r"a\.csv: changed while it was read \(\d+ bytes, then \d+\): is the "
+                                             r"logger still writing it"):
+        read_log(p, options=OPT)
+
+
+def test_a_saturated_duty_is_reported(tmp_path):
+    # issue 25 item 12: a balance log saturated at +-100 gave a "pass" tilt model without a word
+    lines = []
+    for k in range(2000):
+        u = float(np.clip(300 * np.sin(0.05 * k), -100, 100))
+        lines.append(f"{k},{k * 0.005:.6f},{u:.6f},{u:.6f},{0.01 * k:.6f},{0.02 * k:.6f},{np.sin(0.05 * k):.6f},0.0")
+    w = read_log(make_log(tmp_path / "s.csv", lines), options=OPT).report.warnings
+    assert any(x.startswith("u1 is at +-100 in 78.6% of the samples (788 at +100, 785 at -100): a saturated input")
+               for x in w), w
+    # a duty that reaches its largest value now and then is not saturated
+    assert not read_log(make_log(tmp_path / "f.csv", [row(k, k) for k in range(2000)]), options=OPT).report.warnings
+
+
+def test_native_rates_within_two_percent_are_one_rate(tmp_path):
+    # a jittery time column's median step differs a little from log to log
+    from test_schema import SCHEMA, write_foreign
+
+    (tmp_path / "s.toml").write_text(SCHEMA)
+    a = write_foreign(tmp_path / "a.csv", np.arange(0, 3000.0))
+    b = write_foreign(tmp_path / "b.csv", np.arange(0, 3000.0) * 1.004, f=1.3)
+    assert len(read_logs([a, b], schema=tmp_path / "s.toml", options=OPT).logs) == 2
+    c = write_foreign(tmp_path / "c.csv", np.arange(0, 3000.0) * 2.0, f=1.7)
+    with pytest.raises(InputError, match="logs of different sampling intervals in one run"):
+        read_logs([a, c], schema=tmp_path / "s.toml", options=OPT)

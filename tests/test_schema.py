@@ -109,6 +109,12 @@ def test_windows_count_rows_outside(tmp_path):
         (lambda s: s.replace('scale = 0.001', 'scale = nan'), r"\[time\] scale must be a finite"),
         (lambda s: s.replace('scale = 0.001', 'scale = inf'), r"\[time\] scale must be a finite"),
         (lambda s: s.replace('scale = 0.001', 'scale = -0.001'), r"\[time\] scale must be positive"),
+        # issue 25 item 14: a column read by two signals, or a signal read from the time column
+        (lambda s: s.replace('column = "vr"', 'column = "vl"'),
+         r"\[signals.u1\] and \[signals.u2\] both read column 'vl': each signal needs a column of its own"),
+        (lambda s: s.replace('column = "gz"', 'column = "time_ms"'),
+         r"\[signals.psi_dot\] reads the time column 'time_ms'"),
+        (lambda s: s.replace('unit = "V"', 'unit = 5', 1), r"\[signals.u1\] unit must be a text in quotes \(a unit"),
     ],
 )
 def test_bad_schemas(tmp_path, edit, match):
@@ -221,3 +227,26 @@ def test_an_extra_column_with_text_late_or_at_a_chunk_edge_is_set_aside(tmp_path
         monkeypatch.setattr(parse, "_CHUNK", chunk)
         r = read_log(path, schema=tmp_path / "s.toml", options=ReadOptions(min_segment_s=0)).report
         assert (r.kept, r.corrupt) == (2000, 0) and any("'status' (from line 302)" in w for w in r.warnings), chunk
+
+
+def test_the_span_between_two_windows_is_left_out_not_lost(tmp_path):
+    # issue 25 item 8 (LOG028, windows 1.6-8 s and 10-17.2 s: missing_samples 2000 beside outside_window 6241)
+    (tmp_path / "s.toml").write_text(SCHEMA + "\n[[windows]]\nstart = 0.5\nend = 1.5\n"
+                                              "\n[[windows]]\nstart = 2.5\nend = 3.5\n")
+    for fill in ("none", "linear"):
+        r = read_log(write_foreign(tmp_path / "log.csv", np.arange(0, 4000.0)), schema=tmp_path / "s.toml",
+                     options=ReadOptions(min_segment_s=0, fill_gaps=fill, max_fill=5000)).report
+        assert r.missing_samples == 0 and r.filled_samples == 0 and r.outside_window == 4000 - 2002
+        assert len(r.segments) == 2 and [s.t_start for s in r.segments] == pytest.approx([0.5, 2.5])
+
+
+def test_a_clock_jumping_back_starts_a_new_segment_and_says_so(tmp_path):
+    # issue 25 item 9: the rows after a jump back of 0.5 s were interleaved by time into one segment
+    t_ms = np.concatenate((np.arange(0, 2000.0), np.arange(1500.0, 3500.0)))
+    (tmp_path / "s.toml").write_text(SCHEMA)
+    r = read_log(write_foreign(tmp_path / "log.csv", t_ms), schema=tmp_path / "s.toml",
+                 options=ReadOptions(min_segment_s=0)).report
+    assert r.reordered == 0 and r.conflicts == 0 and r.duplicates == 0 and r.missing_samples == 0
+    assert len(r.segments) == 2 and r.sampling["clock_jumps_back"] == 1
+    assert any(w.startswith("column 'time_ms' goes back by 0.499 s at line 2002 (a jump of the clock)")
+               for w in r.warnings), r.warnings

@@ -40,7 +40,7 @@ from ..data import Dataset, LogData, Segment
 from ..errors import InputError, LogFormatError, OptionError, check_choice
 from ..progress import Stage
 from ..signals import CANONICAL_SIGNALS, DEFAULT_UNITS, EXPERIMENTS, TS_RANGE, derive
-from .parse import CorruptLine, merge_runs, parse_csv
+from .parse import CorruptLine, is_stream, merge_runs, parse_csv, read_stream
 from .report import FileReport, IngestReport, SegmentInfo
 from .resample import plan_rate, to_target_rate
 from .schema import load_schema
@@ -67,12 +67,16 @@ class ReadOptions:
         linear interpolation between the neighbouring samples.
     max_fill : int
         Largest gap (missing samples) that ``fill_gaps="linear"`` fills.
+    allow_mixed : bool
+        Pool logs of different robots (``# robot:``), sampling intervals (before resampling) or
+        signal units in one dataset; by default :func:`read_logs` refuses them, naming the files.
     """
 
     Ts: float = 0.005
     min_segment_s: float = 1.0
     fill_gaps: str = "none"
     max_fill: int = 2
+    allow_mixed: bool = False
 
     def __post_init__(self):
         check_choice("fill_gaps", self.fill_gaps, FILL_METHODS)
@@ -98,6 +102,7 @@ class _Break:
     step: int | None
     ambiguous: bool = False
     alternative: int = 0
+    kind: str = "restart"  # "restart" (of the counter) or "clock" (a foreign log's time column jumps back)
 
 
 def _counter_breaks(seq, *, t=None, Ts=None, same=None, confirm=10, far=1000, long_run=500):
@@ -430,21 +435,24 @@ def _out_of_place(arrival):
     return n - lis
 
 
-def _gap_index(steps, options):
+def _gap_index(steps, options, *, cuts=()):
     """From sample-index steps between kept samples, return (missing, filled, breaks).
 
     ``steps[i]`` is the number of sample periods between kept sample ``i``
     and ``i + 1`` (1 = consecutive).  ``breaks`` are the indices ``i`` after
-    which a segment ends.
+    which a segment ends.  ``cuts``: indices ``i`` where a segment ends whatever the step, and
+    the span is not lost samples (between two schema windows: left out, not lost).
     """
     gaps = steps - 1
-    missing = int(gaps.sum())
+    cut = np.zeros(len(gaps), dtype=bool)
+    cut[np.asarray(cuts, dtype=np.int64)] = True
+    missing = int(gaps[~cut].sum())
     if options.fill_gaps == "linear":
-        fill = (gaps >= 1) & (gaps <= options.max_fill)
+        fill = (gaps >= 1) & (gaps <= options.max_fill) & ~cut
     else:
         fill = np.zeros_like(gaps, dtype=bool)
     filled = int(gaps[fill].sum())
-    breaks = np.flatnonzero((gaps >= 1) & ~fill)
+    breaks = np.flatnonzero(((gaps >= 1) & ~fill) | cut)
     return missing, filled, breaks
 
 
@@ -458,12 +466,16 @@ def _fill(pos, X):
 
 
 def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts_in, jitter,
-           signal_cols, transforms, units, experiment, metadata, options, sampling, warnings, corrupt, breaks=()):
+           signal_cols, transforms, units, experiment, metadata, options, sampling, warnings, corrupt, breaks=(),
+           windows=None):
     """Shared back end: order, split, fill, resample, derive, and report.
 
     ``breaks``: the :class:`_Break` es of the packet counter (indices into the kept rows); each
     epoch between them is ordered on its own and starts a new segment, after a gap the time
-    stamps measured or, after a restart, right after the previous epoch in file order.
+    stamps measured or, after a restart, right after the previous epoch in file order (the next
+    counter value, or with time keys one period on).  ``windows``: the schema window of every
+    kept row; where it changes a segment ends, and the span between the windows is left out, not
+    lost samples.
     """
     values = table.values  # never copied whole: a log has millions of rows
     lines = table.line_numbers
@@ -479,8 +491,8 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
             first_key = int(order_keys[a])  # the epoch's first row, in its own unwrapped keys
             if step is not None and last + step - first_key + k[0] > top:
                 shift = last + step - first_key  # after a gap the time stamps measured
-            else:
-                shift = top + 1 - k[0]  # a restart: right after the previous epoch, in file order
+            else:  # a restart: right after the previous epoch, in file order
+                shift = top + (1 if unwrap else Ts_in) - k[0]
                 forced.append(n_rows - 1)
         key_parts.append(k + shift)
         row_parts.append(r + a)
@@ -489,7 +501,8 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
         dup, conflicts, reordered = dup + d, conflicts + c, reordered + moved
     keys, rows = np.concatenate(key_parts), np.concatenate(row_parts)
     del key_parts, row_parts
-    restart_lines = tuple(int(lines[keep_rows[br.index]]) for br in breaks if br.step is None)
+    restart_lines = tuple(int(lines[keep_rows[br.index]]) for br in breaks if br.step is None and br.kind == "restart")
+    window_cuts = np.flatnonzero(np.diff(windows[rows])) if windows is not None else ()
     ambiguous_lines = tuple(int(lines[keep_rows[br.index]]) for br in breaks if br.ambiguous)
     idx = keep_rows[rows]  # table rows, in sample order
     del rows
@@ -511,7 +524,7 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
         pos = np.concatenate(([0], np.cumsum(np.maximum(np.rint(dts / Ts_in), 1)))).astype(np.int64)
         del dts
     del keys
-    missing, filled, gaps = _gap_index(np.diff(pos), options)
+    missing, filled, gaps = _gap_index(np.diff(pos), options, cuts=window_cuts)
     if forced:
         gaps = np.union1d(gaps, np.asarray(forced, dtype=np.int64))
     try:
@@ -553,6 +566,7 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
         segments.append(
             Segment(str(path), len(segments), info.t_start, options.Ts, MappingProxyType(sig), bool(used))
         )
+    warnings = list(warnings) + _saturation_warnings(segments)
     report = FileReport(
         path=str(path),
         format=fmt,
@@ -583,6 +597,32 @@ def _build(path, fmt, table, keep_rows, lines_outside, *, order_keys, unwrap, Ts
     all_units["u"] = all_units["u1"]
     all_units["theta_dot"] = all_units["theta1_dot"]
     return LogData(str(path), experiment, options.Ts, metadata, all_units, tuple(segments), report)
+
+
+SATURATED_FRACTION = 0.01
+"""A duty at its extreme value (both signs alike) in more than this fraction of the samples is
+reported as saturated: the models would be fitted to a clipped input."""
+
+
+def _saturation_warnings(segments):
+    """A warning for each duty (u1, u2) that sits at its largest magnitude, the same on both signs
+    (a limit), in more than :data:`SATURATED_FRACTION` of the samples of the used segments."""
+    out = []
+    for name in ("u1", "u2"):
+        parts = [np.asarray(s.signals[name]) for s in segments if s.used and name in s.signals]
+        if not parts:
+            continue
+        u = np.concatenate(parts)
+        top = float(np.max(np.abs(u))) if len(u) else 0.0
+        if top == 0.0:
+            continue
+        at = np.abs(np.abs(u) - top) <= 1e-9 * top
+        hi, lo = int(np.sum(at & (u > 0))), int(np.sum(at & (u < 0)))
+        if (hi + lo) > SATURATED_FRACTION * len(u) and hi and lo:
+            out.append(f"{name} is at +-{top:g} in {(hi + lo) / len(u):.1%} of the samples ({hi} at +{top:g}, {lo} "
+                       f"at -{top:g}): a saturated input (the models are fitted to the clipped duty; a design "
+                       f"needs --u-limit at most {top:g})")
+    return out
 
 
 def _sampling_from_time(path, t, column):
@@ -619,11 +659,63 @@ def _lone_times(t, Ts, far=8):
 
 
 def _time_per_period(counters, t):
-    """The time column's step per counter step, over consecutive rows that count forward."""
+    """The time column's step per counter step, over consecutive rows that count forward, and the
+    index of the later row of each step."""
     ds = np.diff(counters)
     ds %= SEQ_MODULUS
     ok = (ds > 0) & (ds < SEQ_MODULUS // 2)
-    return np.diff(t)[ok] / ds[ok]
+    return np.diff(t)[ok] / ds[ok], np.flatnonzero(ok) + 1
+
+
+CLOCK_JUMP_PERIODS = 50
+"""A foreign log's time column going back by more than this many sampling intervals is a jump of
+the clock (a late row comes a few periods late), not rows to interleave by their time stamps."""
+TIME_STEP_TOLERANCE = 0.25
+"""A time step per counter step that differs from the sampling interval by more than this fraction
+disagrees with the counter (jitter of a DSP's time stamps is far below it)."""
+MAX_DISAGREEING_STEPS = 0.05
+"""Without a '# Ts' line, the time column gives Ts only if at most this fraction of its steps
+disagree with their median."""
+
+
+def _runs(mask):
+    """``(start, length)`` of every run of True in ``mask``."""
+    if not mask.any():
+        return np.zeros(0, int), np.zeros(0, int)
+    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
+    start, stop = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    return start, stop - start
+
+
+def _time_disagreements(per, rows, lines, Ts):
+    """What the time column says against the counter, step by step (``per``: seconds per counter
+    step; ``rows``: the row of each step; ``lines``: the file line of each row): counts for the
+    sampling report and one warning per kind (back, standing still, ahead), with the first line."""
+    tol = TIME_STEP_TOLERANCE * Ts
+    kinds = (("t_backward_steps", per < -tol, "goes back"),
+             ("t_frozen_steps", np.abs(per) <= tol, "stands still"),
+             ("t_early_steps", (per > tol) & (per < Ts - tol), "steps less than one period"),
+             ("t_ahead_steps", per > Ts + tol, "jumps ahead"))
+    counts, warnings = {}, []
+    for key, mask, what in kinds:
+        n = int(mask.sum())
+        counts[key] = n
+        if not n:
+            continue
+        first = int(lines[rows[np.flatnonzero(mask)[0]]])
+        start, length = _runs(mask)
+        detail = f"{n} step(s), first at line {first}"
+        if key == "t_frozen_steps":
+            longest = int(np.argmax(length))
+            detail += (f"; the longest for {int(length[longest]) + 1} rows from line "
+                       f"{int(lines[rows[start[longest]] - 1])}")
+        elif key == "t_backward_steps":
+            detail += f", by up to {float(-per[mask].min()):.6g} s"
+        elif key == "t_ahead_steps":
+            detail += f", by up to {float(per[mask].max() - Ts):.6g} s more than the counter says"
+        warnings.append(f"column 't' {what} against the packet counter ({detail}): the time stamps are not "
+                        f"believed there (the counter places the samples at Ts = {Ts:g} s)")
+    return counts, warnings
 
 
 def _read_canonical(path, options):
@@ -659,7 +751,7 @@ def _read_canonical(path, options):
     warnings = _skipped_warnings(table)
     sampling = {}
     t = table.column("t")[keep] if has_t else None
-    per = _time_per_period(counters, t) if has_t else None  # seconds per counter step
+    per, per_rows = _time_per_period(counters, t) if has_t else (None, None)  # seconds per counter step
     if "Ts" in meta:
         try:
             Ts_in = float(meta["Ts"])
@@ -678,6 +770,13 @@ def _read_canonical(path, options):
         if not TS_RANGE[0] <= Ts_in <= TS_RANGE[1]:
             raise LogFormatError(path, f"column 't' gives a sampling interval of {Ts_in:g} s, outside "
                                        f"{TS_RANGE[0]:g} to {TS_RANGE[1]:g} s (is it in seconds?)", column="t")
+        off = np.abs(per - Ts_in) > TIME_STEP_TOLERANCE * Ts_in
+        if off.mean() > MAX_DISAGREEING_STEPS:
+            raise LogFormatError(path, f"gives no one sampling interval: its steps per packet range from "
+                                       f"{float(per.min()):.6g} to {float(per.max()):.6g} s, and {off.mean():.0%} of "
+                                       f"them differ from their median {Ts_in:.6g} s by more than "
+                                       f"{TIME_STEP_TOLERANCE:.0%}; give the sampling interval as a '# Ts: <seconds>' "
+                                       "metadata line", column="t")
         sampling["source"] = "median of column t"
     else:
         raise LogFormatError(path, "no Ts: give a '# Ts: <seconds>' metadata line or a 't' column")
@@ -686,9 +785,12 @@ def _read_canonical(path, options):
         sampling["t_median_dt"] = float(np.median(per))
         sampling["t_jitter_std"] = float(per.std())
         rel = abs(sampling["t_median_dt"] - Ts_in) / Ts_in
-        sampling["ok"] = bool(rel < 0.01)
+        counts, disagree = _time_disagreements(per, per_rows, table.line_numbers[keep], Ts_in)
+        sampling.update(counts)
+        sampling["ok"] = bool(rel < 0.01) and not disagree
         if rel >= 0.01:
             warnings.append(f"time column gives a median step of {sampling['t_median_dt']:g} s but Ts is {Ts_in:g} s")
+        warnings += disagree
     del per
     def same(i, j):
         return bool(np.array_equal(table.values[keep[i]], table.values[keep[j]], equal_nan=True))
@@ -750,6 +852,23 @@ def _read_foreign(path, schema, options):
     keep = np.flatnonzero(inside & ~lone)
     if len(keep) == 0:
         raise LogFormatError(path, f"no rows inside the schema's time windows {list(schema.windows)}")
+    windows = None
+    if schema.windows:
+        windows = np.zeros(len(keep), dtype=np.int32)
+        for w, (a, b) in enumerate(schema.windows):
+            windows[(t[keep] >= a) & (t[keep] <= b)] = w
+    breaks = []
+    if schema.time_column:
+        # the clock going back by more than a late row would (a reset or a jump of the logger's
+        # clock): the rows after it are a new segment in file order, not interleaved with the rows
+        # before by their time stamps
+        back = np.flatnonzero(np.diff(t[keep]) < -CLOCK_JUMP_PERIODS * Ts_in) + 1
+        for i in back:
+            breaks.append(_Break(int(i), None, kind="clock"))
+            warnings.append(f"column '{schema.time_column}' goes back by {float(t[keep][i - 1] - t[keep][i]):.6g} s "
+                            f"at line {int(table.line_numbers[keep[i]])} (a jump of the clock): the rows from there "
+                            "on are a new segment, after the ones before in file order")
+        sampling["clock_jumps_back"] = len(back)
     transforms = {s: m.apply for s, m in schema.signals.items()}
     meta = {"schema": schema.name, **{k: str(v) for k, v in schema.metadata.items()}}
     meta.update({k: v for k, v in table.metadata.items()})
@@ -758,7 +877,7 @@ def _read_foreign(path, schema, options):
         order_keys=t[keep] - t[np.argmin(lone)], unwrap=False, Ts_in=Ts_in, jitter=jitter,  # from the first sound row
         signal_cols=[m.column for m in schema.signals.values()], transforms=transforms,
         units=schema.units(), experiment=schema.experiment, metadata=meta, options=options,
-        sampling=sampling, warnings=warnings, corrupt=corrupt,
+        sampling=sampling, warnings=warnings, corrupt=corrupt, breaks=breaks, windows=windows,
     )
 
 
@@ -855,6 +974,45 @@ def _sealed(log):
     return replace(log, segments=tuple(segments))
 
 
+MIXED_TS_TOLERANCE = 0.02
+"""Native sampling intervals within this fraction of each other are one rate (a jittery time
+column's median step differs a little from log to log)."""
+
+
+def _refuse_mixed(logs):
+    """Refuse logs of different robots, native sampling intervals or signal units in one dataset
+    (models fitted on them would describe no robot): one message naming the files of each value."""
+    def groups(value):
+        out = {}
+        for lg in logs:
+            v = value(lg)
+            if v is not None:
+                out.setdefault(v, []).append(str(lg.path))
+        return out
+
+    rates = sorted(float(lg.report.sampling["Ts_in"]) for lg in logs)
+    clusters = [rates[0]] if rates else []  # the first of each run of rates within MIXED_TS_TOLERANCE
+    for r in rates[1:]:
+        if r > clusters[-1] * (1 + MIXED_TS_TOLERANCE):
+            clusters.append(r)
+
+    def ts(lg):  # a time column's median step varies a little from log to log: one rate within 2 %
+        r = float(lg.report.sampling["Ts_in"])
+        return f"{max(c for c in clusters if c <= r):.6g} s" if len(clusters) > 1 else "one"
+
+    def unit(signal):
+        return lambda lg: lg.units.get(signal)
+
+    checks = (("robots", lambda lg: lg.metadata.get("robot") or None), ("sampling intervals", ts),
+              *((f"units of {s}", unit(s)) for s in CANONICAL_SIGNALS))
+    for what, value in checks:
+        found = groups(value)
+        if len(found) > 1:
+            listed = "; ".join(f"{v}: {', '.join(files)}" for v, files in found.items())
+            raise InputError(f"logs of different {what} in one run ({listed}): models fitted on them describe no "
+                            "one robot; read them in separate runs (or give --allow-mixed to pool them anyway)")
+
+
 def read_logs(paths, *, schema=None, options=None, map=None, progress=None):  # noqa: A002 - map: see sysid.parallel
     """Read several logs into one :class:`~sysid.data.Dataset`.
 
@@ -882,6 +1040,8 @@ def read_logs(paths, *, schema=None, options=None, map=None, progress=None):  # 
     if not paths:
         raise InputError("no log files given")
     _refuse_repeats(paths)
+    # a pipe or FIFO is read once, here: the work map's processes could not read it (another stdin)
+    paths = [read_stream(p) if is_stream(p) else p for p in paths]
     options = options or ReadOptions()
     if isinstance(schema, (str, Path)):
         schema = load_schema(schema)
@@ -892,4 +1052,6 @@ def read_logs(paths, *, schema=None, options=None, map=None, progress=None):  # 
         step(p)
     logs = tuple(logs)
     _refuse_same_samples(logs)
+    if not options.allow_mixed:
+        _refuse_mixed(logs)
     return Dataset(logs=logs, Ts=options.Ts, report=IngestReport(tuple(lg.report for lg in logs)))
