@@ -547,6 +547,13 @@ def test_bad_documents_are_refused_naming_the_key(designs):
     with pytest.raises(InputError, match="expected a JSON object"):
         c_source([1, 2])
     big = changed(("K_thetadot",), (np.asarray(doc["K_thetadot"]) * 0 + 1e39).tolist())
+    with pytest.raises(InputError, match="the document describes two controllers"):
+        c_source(big)  # its state_space is still the design's
+    from sysid.export.c import _parse, _program, _unsaturated_state_space
+
+    sp = _parse(big)
+    big["state_space"] = {**big["state_space"], **dict(zip("ABCD", (m.tolist() for m in _unsaturated_state_space(
+        sp, _program(sp)))))}  # one controller again, with gains beyond float32
     with pytest.raises(InputError, match="K_thetadot holds 1e\\+39, beyond float32's range .*--double"):
         c_source(big)
     assert "1.0e+39" in c_source(big, precision="float64")[1]  # a double holds it
