@@ -46,6 +46,7 @@ from .identify import DETREND, IdentifyOptions, identify, validate_models
 from .io import ReadOptions, read_logs
 from .io.logs import FILL_METHODS
 from .io.models_json import MAX_DELAY_SAMPLES, load_models_from_identification, read_models_document
+from .models.checks import design_blockers
 from .io.jsondoc import read_json
 from .io.weights_json import load_weights
 from .io.output import MARKER, check_out_dir, figure_png, to_jsonable, write_results
@@ -789,14 +790,27 @@ def _design(models, levels, args, weights, *, synthesis=None):
                           yaw_structure=getattr(args, "yaw_structure", None), wheel_radius=r, track_width=b)
 
 
+def _models_designed_on(models, args):
+    """The models the asked design uses (sysid.models.checks.design_blockers judges those): the tilt
+    model, the wheel BJ for the paper preset or else the motor model, and the yaw models."""
+    used = {"tilt", "psi", "theta1_u1", "theta2_u2",
+            "wheel" if getattr(args, "preset", "derived") == "paper" and not getattr(args, "synthesis", None)
+            else "motor"}
+    return {k: m for k, m in models.items() if k in used}
+
+
 def _design_into(models, levels, args, files, out, *, notes=None, weights=None):
     """Run the design (the cascade, or the --synthesis controller); a design that cannot be made is
     reported (also in ``notes``, a list): identify writes what the other stages made, then exits 1."""
     print("", file=out)
     note = None
     synthesis = getattr(args, "synthesis", None)
+    blockers = design_blockers(_models_designed_on(models, args))
     if "tilt" not in models:
         note = "design: skipped (no tilt model: the cascade needs balance logs)"
+    elif blockers:
+        note = (f"design: not possible with these models (the logs do not determine them: {'; '.join(blockers)}; "
+                "record longer or better excited logs)")
     else:
         step = Stage(getattr(args, "on_progress", None), "design", 1)
         try:

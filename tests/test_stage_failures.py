@@ -140,3 +140,17 @@ def test_a_numerical_error_outside_a_stage_is_one_line_without_please_report(tmp
     monkeypatch.setattr(cli, "_analysis_into", failing)
     assert main(["analyze", str(out), "-q"]) == 1
     assert _err_lines(capsys) == ["error: LQR_test on the tilt model: its unstable mode z = 1.05 (made to fail)"]
+
+
+def test_the_design_refuses_a_model_the_logs_do_not_determine(models_only, tmp_path, capsys):
+    """issue 25 item 12: a motor model whose time constant is T +- 1e16 s (sysid.models.checks.design_blockers)
+    is not designed from: exit 1, one line naming the model and the number."""
+    doc = json.loads((models_only / "models.json").read_text())
+    doc["models"]["motor"]["T_std"] = 1e16
+    path = tmp_path / "models.json"
+    path.write_text(json.dumps(doc))
+    assert main(["design", str(path), "--out", str(tmp_path / "d"), "-q"]) == 1
+    lines = _err_lines(capsys)
+    assert len(lines) == 1 and lines[0].startswith("sysid design: design failed: not possible with these models (the "
+                                                   "logs do not determine them: motor: T = ")
+    assert "+- 1e+16 s" in lines[0] and not (tmp_path / "d").exists()
