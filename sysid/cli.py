@@ -838,11 +838,10 @@ def _cmd_design(args, out):
     weights = None
     if args.synthesis:
         path = Path(args.models).parent / "uncertainty.json"
-        try:
-            weights = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, ValueError, UnicodeDecodeError) as exc:
-            raise InputError(f"{path}: --synthesis needs the uncertainty weights identify wrote beside "
-                             f"models.json ({type(exc).__name__}: {exc})") from None
+        if not path.is_file():
+            raise InputError(f"{path}: no such file: --synthesis needs the uncertainty weights identify wrote "
+                             "beside models.json")
+        weights = load_weights(path)  # checked against its schema (an InputError names the key)
     files, notes = {}, []
     _design_into(models, levels, args, files, out, weights=weights, notes=notes)
     if not files:
