@@ -367,6 +367,16 @@ def _check_min_segment(args):
                          f"fit; give --min-segment {need * args.Ts:g} or more")
 
 
+def _check_identify_options(args):
+    """The identification options that are sizes, checked before any work (also by _identify_options)."""
+    _check_min_segment(args)
+    for option, delay in (("--yaw-delay", args.yaw_delay), ("--motor-delay", args.motor_delay)):
+        if delay != "estimate" and delay > MAX_DELAY_SAMPLES * args.Ts * (1 + 1e-9):
+            raise InputError(f"{option} {delay:g} is more than {MAX_DELAY_SAMPLES} samples at --Ts {args.Ts:g} "
+                             f"(at most {MAX_DELAY_SAMPLES * args.Ts:g} s: each sample of delay is a coefficient of "
+                             "the model and a state of the design)")
+
+
 def _identify_options(args):
     d = IdentifyOptions()
     display = None
@@ -377,12 +387,7 @@ def _identify_options(args):
             if bar is not None:
                 bar.close()  # a progress bar drawn in place ends before the search's lines
             print(f"  {msg}", file=sys.stderr)
-    _check_min_segment(args)
-    for option, delay in (("--yaw-delay", args.yaw_delay), ("--motor-delay", args.motor_delay)):
-        if delay != "estimate" and delay > MAX_DELAY_SAMPLES * args.Ts * (1 + 1e-9):
-            raise InputError(f"{option} {delay:g} is more than {MAX_DELAY_SAMPLES} samples at --Ts {args.Ts:g} "
-                             f"(at most {MAX_DELAY_SAMPLES * args.Ts:g} s: each sample of delay is a coefficient of "
-                             "the model and a state of the design)")
+    _check_identify_options(args)
     pem = replace(d.pem, max_iter=args.max_iter, tol=args.tol, initial=args.initial, focus=args.focus,
                   offsets=args.offsets, display=display)
     return replace(d, armax=tuple(args.armax), bj=tuple(args.bj), yaw_delay=args.yaw_delay,
@@ -485,6 +490,7 @@ class _Rendering:
 def _cmd_identify(args, out):
     check_out_dir(args.out)
     _check_design_options(args)
+    _check_identify_options(args)  # before the logs are read
     notes = []
     with _work_map(args, *IDENTIFY_PRELOAD) as args.work_map:
         files = _identify_files(args, out, notes=notes)

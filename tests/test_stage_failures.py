@@ -154,3 +154,15 @@ def test_the_design_refuses_a_model_the_logs_do_not_determine(models_only, tmp_p
     assert len(lines) == 1 and lines[0].startswith("sysid design: design failed: not possible with these models (the "
                                                    "logs do not determine them: motor: T = ")
     assert "+- 1e+16 s" in lines[0] and not (tmp_path / "d").exists()
+
+
+def test_a_too_short_min_segment_is_refused_before_the_logs_are_read(tmp_path, capsys, monkeypatch):
+    """issue 25 item 14: refused before any work (it was refused after 60 s of it)."""
+    import sysid.cli as cli
+
+    def no_reading(*args, **kwargs):
+        raise AssertionError("the logs were read")
+
+    monkeypatch.setattr(cli, "_ingest", no_reading)
+    assert main(["identify", str(BALANCE), "--min-segment", "0.01", "--out", str(tmp_path / "o")]) == 2
+    assert _err_lines(capsys)[0].startswith("error: --min-segment 0.01 is shorter than the ")
