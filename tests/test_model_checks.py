@@ -54,3 +54,15 @@ def test_models_of_different_sampling_intervals_block():
     models = {"tilt": tilt(), "motor": ProcessModel(K=0.16, T=0.05, delay=0.0, Ts=0.01)}
     assert design_blockers(models) == [
         "the models' sampling intervals differ (tilt 0.005 s, motor 0.01 s): one design has one sampling period"]
+
+
+def test_a_kinematic_yaw_gain_with_a_lag_below_a_sample_does_not_block():
+    """The yaw rate from the wheel rates is (r/b)(theta2_dot - theta1_dot), a static gain: its fitted lag
+    sits at the lower bound (T = 1e-4 s << Ts) with an unbounded standard error (the loss is flat in T
+    there). The Mini Segway twin's yaw model is so; it must not block the design. A motor's must."""
+    cov = np.diag([1e-6, 1.3e15 ** 2, 1e-6, 1.3e15 ** 2])  # K1, T1, K2, T2
+    psi = ProcessModel(K=[-0.24, 0.24], T=[1e-4, 1e-4], delay=[0.0, 0.0], Ts=0.005, cov=cov,
+                       input_names=("theta1_dot", "theta2_dot"))
+    assert design_blockers({"psi": psi}) == []
+    motor = ProcessModel(K=0.16, T=1e-4, delay=0.0, Ts=0.005, cov=np.diag([1e-6, 1.3e15 ** 2]))
+    assert len(design_blockers({"motor": motor})) == 1

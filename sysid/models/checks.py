@@ -8,7 +8,10 @@ determine, so that a controller designed from it would be designed from noise.
 * a value that is not finite (a coefficient, a gain, a time constant, a delay, the noise
   variance, a variance of the covariance);
 * a process model's gain or time constant whose standard error exceeds the value itself
-  (relative standard error above :data:`MAX_RELATIVE_SE`: e.g. ``T = 0.0001 +- 1.6e16 s``);
+  (relative standard error above :data:`MAX_RELATIVE_SE`: e.g. ``T = 0.0001 +- 1.6e16 s``); the
+  yaw-rate model's time constant far below one sample (:data:`LAG_BELOW_SAMPLE`) is not judged so:
+  the yaw rate from the wheel rates is a kinematic static gain, the loss does not depend on its lag
+  there and that lag's standard error is unbounded whatever the data;
 * a polynomial model's coefficient whose standard error exceeds :data:`MAX_COEFFICIENT_SE`
   times ``max(1, |value|)`` (the coefficients of a well-determined model are of order one and
   known to a fraction of that);
@@ -25,10 +28,14 @@ import numpy as np
 from .polynomial import PolynomialModel
 from .process import ProcessModel
 
-__all__ = ["MAX_COEFFICIENT_SE", "MAX_RELATIVE_SE", "design_blockers", "terminations_of"]
+__all__ = ["LAG_BELOW_SAMPLE", "MAX_COEFFICIENT_SE", "MAX_RELATIVE_SE", "design_blockers", "terminations_of"]
 
 MAX_RELATIVE_SE = 1.0
 """Largest standard error of a process model's gain or time constant, relative to the value."""
+KINEMATIC = ("psi",)
+"""Models that may be a static gain (the yaw rate from the wheel rates, ``(r/b)(theta2_dot - theta1_dot)``)."""
+LAG_BELOW_SAMPLE = 0.1
+"""A process model's time constant below this many sampling periods is not judged by its standard error."""
 MAX_COEFFICIENT_SE = 10.0
 """Largest standard error of a polynomial coefficient, relative to ``max(1, |value|)``."""
 
@@ -49,6 +56,12 @@ def _process_blockers(key, m):
         for what, v, se, unit in (("K", m.K[i], m.K_std[i], ""), ("T", m.T[i], m.T_std[i], " s")):
             if math.isnan(se):
                 continue  # not estimated (no covariance): nothing to judge
+            if what == "T" and key in KINEMATIC and abs(v) < LAG_BELOW_SAMPLE * float(m.Ts):
+                # the yaw rate from the wheel rates is a kinematic relation, a static gain r/b: its lag far
+                # below one sample (the discrete pole exp(-Ts/T) is 0 to the last digit) leaves the loss
+                # flat in T, so T's linearised standard error is unbounded whatever the data say; the
+                # gain K is judged above.  (A motor's lag below a sample is no motor: still judged.)
+                continue
             if not math.isfinite(se) or se > MAX_RELATIVE_SE * abs(v):
                 rel = se / abs(v) if v != 0 else math.inf
                 out.append(f"{label}: {what} = {v:.4g} +- {se:.2g}{unit} (relative standard error {rel:.2g} > "
