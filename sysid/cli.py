@@ -545,7 +545,9 @@ def _identify_files(args, out, *, notes=None):
     comparison = None
     if not args.no_design:
         models = load_models_from_identification(ident)
-        cas = _design_into(models, ident.levels, args, files, out, notes=notes, weights=weights)
+        no_tilt = next((sk.get("reason") for sk in doc.get("skipped") or () if sk.get("model") == "tilt"), None)
+        cas = _design_into(models, ident.levels, args, files, out, notes=notes, weights=weights,
+                           no_tilt_reason=no_tilt)
         if cas is not None and not args.no_analysis:
             analysis = _analysis_into(cas, weights, args, files, out, notes=notes)
             if analysis is not None:
@@ -805,7 +807,7 @@ def _models_designed_on(models, args):
     return {k: m for k, m in models.items() if k in used}
 
 
-def _design_into(models, levels, args, files, out, *, notes=None, weights=None):
+def _design_into(models, levels, args, files, out, *, notes=None, weights=None, no_tilt_reason=None):
     """Run the design (the cascade, or the --synthesis controller); a design that cannot be made is
     reported (also in ``notes``, a list): identify writes what the other stages made, then exits 1."""
     print("", file=out)
@@ -813,7 +815,9 @@ def _design_into(models, levels, args, files, out, *, notes=None, weights=None):
     synthesis = getattr(args, "synthesis", None)
     blockers = design_blockers(_models_designed_on(models, args))
     if "tilt" not in models:
-        note = "design: skipped (no tilt model: the cascade needs balance logs)"
+        why = ("the cascade needs balance logs" if no_tilt_reason in (None, "no balance logs")
+               else f"the cascade needs balance logs, and the tilt model was not fitted: {no_tilt_reason}")
+        note = f"design: skipped (no tilt model: {why})"
     elif blockers:
         note = (f"design: not possible with these models (the logs do not determine them: {'; '.join(blockers)}; "
                 "record longer or better excited logs)")
@@ -825,6 +829,12 @@ def _design_into(models, levels, args, files, out, *, notes=None, weights=None):
             note = f"design: not possible with these models ({exc})"
         else:
             step(synthesis or "cascade")
+    if note is None:
+        rho = cas.nominal_loop.spectral_radius
+        if not rho < 1:  # a controller that does not balance even the identified models is no result
+            print(cas.summary(), file=out)
+            note = (f"design: the designed controller does not stabilise the identified models (largest pole modulus "
+                    f"of the forward-backward loop {rho:.6g} >= 1); no controller.json is written")
     if note is not None:
         print(note, file=out)
         if notes is not None:

@@ -101,7 +101,7 @@ def test_the_paper_preset_does_not_balance_these_robots(designed):
     free_models = sysid.load_models_from_identification(free)
     try:
         paper = design_cascade(free_models, preset="paper")
-    except sysid.InputError as exc:
+    except (sysid.InputError, sysid.NumericalError) as exc:  # NumericalError: the Riccati equation (issue 22)
         assert "Riccati" in str(exc)
         B = free_models["tilt"].B
         assert abs(np.sum(B)) < 1e-3 * np.sum(np.abs(B))  # the free fit has found the zero at z = 1

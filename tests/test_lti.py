@@ -187,3 +187,14 @@ def test_pbh_measures_of_a_known_structure():
     assert found[0.9].controllability < 1e-15 and found[0.3].observability < 1e-15
     assert found[1.05].controllability > 1e-3 and found[1.05].observability > 1e-3
     assert found[1.05].frequency == pytest.approx(np.log(1.05) / TS)
+
+
+def test_pbh_measures_do_not_depend_on_the_input_and_output_units():
+    """The hostile tester: a tilt model's B x 1e12 was called 'nearly uncontrollable' (the units of u)."""
+    A = np.diag([1.05, 0.9, 0.3])
+    B = np.array([[1.0], [0.5], [1.0]])
+    C = np.array([[1.0, 1.0, 0.2]])
+    base = [(m.controllability, m.observability) for m in modes(A, B, C)]
+    for k in (1e-12, 1e12):
+        np.testing.assert_allclose([(m.controllability, m.observability) for m in modes(A, k * B, C / k)], base,
+                                   rtol=1e-9)

@@ -166,3 +166,30 @@ def test_a_too_short_min_segment_is_refused_before_the_logs_are_read(tmp_path, c
     monkeypatch.setattr(cli, "_ingest", no_reading)
     assert main(["identify", str(BALANCE), "--min-segment", "0.01", "--out", str(tmp_path / "o")]) == 2
     assert _err_lines(capsys)[0].startswith("error: --min-segment 0.01 is shorter than the ")
+
+
+def test_a_design_that_does_not_stabilise_the_models_is_a_failed_stage(tmp_path, capsys):
+    """The paper preset on the freely fitted tilt model designs a controller whose loop on the identified
+    models is unstable (the hostile tester: exit 0 and an exportable controller.json): exit 1, one line,
+    no controller.json (nothing to export), the rest written."""
+    out = tmp_path / "out"
+    code = main(["identify", str(BALANCE), "--no-uncertainty", "--preset", "paper", "--no-tilt-zero", "--out",
+                 str(out), "-q"])
+    lines = _err_lines(capsys)
+    if code == 1 and "Riccati" in lines[0]:
+        pytest.skip("this fit puts the zero at z = 1 within round-off: no Riccati solution (also a failed stage)")
+    assert code == 1 and len(lines) == 1
+    assert lines[0].startswith("identify: design failed: the designed controller does not stabilise the identified "
+                               "models (largest pole modulus of the forward-backward loop ")
+    assert (out / "models.json").exists() and not (out / "controller.json").exists()
+
+
+def test_a_too_short_balance_log_is_named_as_why_there_is_no_design(tmp_path, capsys):
+    from helpers import make_log, row
+
+    short = make_log(tmp_path / "s.csv", [row(k, k) for k in range(50)])
+    yaw = ROOT / "data" / "nxtway_gs_yaw_seed3.csv"
+    assert main(["identify", str(yaw), str(short), "--no-uncertainty", "--out", str(tmp_path / "o"), "-q"]) == 1
+    line = _err_lines(capsys)[0]
+    assert line.startswith("identify: design failed: no tilt model: the cascade needs balance logs, and the tilt "
+                           f"model was not fitted: balance log too short ({short}")

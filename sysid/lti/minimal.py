@@ -25,6 +25,7 @@ from .reduce import _split_unstable, balanced_reduction, hankel_singular_values
 __all__ = ["MinimalPart", "minimal_part", "RTOL_HSV"]
 
 RTOL_HSV = 1e-9  # stable states with a relative Hankel singular value below this are removed
+GAP = 100.0  # ... when the kept ones are at least this factor above them (otherwise they are kept)
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,10 @@ def minimal_part(A, B, C, *, Ts, controls=1, rtol=RTOL_HSV, what="the plant") ->
     if not hsv.size or scale <= 0:
         return MinimalPart(A, B, C, 0, rtol, 1.0, nu)
     keep = int(np.sum(hsv > rtol * scale))
+    # only across a clear gap: a Hankel singular value near the tolerance (without a gap of GAP to the
+    # next) is kept with everything above it, so that round-off cannot decide whether a state is removed
+    while 0 < keep < hsv.size and hsv[keep] > 0 and hsv[keep - 1] < GAP * hsv[keep]:
+        keep += 1
     smallest = float(hsv[keep - 1] / scale) if keep else 1.0
     if keep == As.shape[0]:
         return MinimalPart(A, B, C, 0, rtol, smallest, nu)

@@ -2,8 +2,9 @@
 
 The Popov-Belevitch-Hautus (PBH) test measures a mode ``z`` of ``A``: it is uncontrollable from
 ``B`` when ``[A - zI, B]`` loses rank, unobservable through ``C`` when ``[A - zI; C]`` does.  The
-smallest singular value of those matrices, relative to their norm, is the distance (relative) to
-a system in which the mode is exactly uncontrollable or unobservable.  A Riccati problem is ill
+smallest singular value of those matrices, relative to their norm, with ``B`` and ``C`` scaled to
+the norm of ``A`` (the units of the input and the output do not count), is the distance (relative)
+to a system in which the mode is exactly uncontrollable or unobservable.  A Riccati problem is ill
 posed when a mode on or outside the unit circle (that the feedback must move) is nearly
 uncontrollable, or when a mode near the unit circle is nearly unseen by the weight: those are the
 modes :func:`edge_modes` names in a failure's message.
@@ -64,6 +65,12 @@ def _pbh(M):
 def modes(A, B, C, *, Ts=None) -> list[Mode]:
     """Every eigenvalue of ``A`` (upper half plane and real ones) with its relative PBH measures."""
     A, B, C = (np.atleast_2d(np.asarray(x, float)) for x in (A, B, C))
+    # the input's and the output's units do not make a mode less controllable or observable: B and C are
+    # measured at the scale of A (a tilt model whose duty is in 1e-12 of a duty is not nearly uncontrollable)
+    scale = max(float(np.linalg.norm(A, 2)), 1e-300)
+    nb, nc = float(np.linalg.norm(B, 2)), float(np.linalg.norm(C, 2))
+    B = B * (scale / nb) if nb > 0 else B
+    C = C * (scale / nc) if nc > 0 else C
     n = A.shape[0]
     out = []
     for z in np.linalg.eigvals(A):

@@ -138,6 +138,12 @@ def balanced_reduction(A, B, C, D, order, *, Ts, method="matchdc"):
     S_ = np.sqrt(s[:r])
     T = Lc @ Vt[:r].T / S_
     Ti = (U[:, :r] / S_).T @ Lo.T
+    # each balanced state's sign is the SVD's choice, which differs between BLAS kernels: fix it so that
+    # the input's largest entry on the state is positive (the same realisation, and controller.json,
+    # on every machine; issue 22)
+    flip = np.sign((Ti @ Bs)[np.arange(r), np.argmax(np.abs(Ti @ Bs), axis=1)]) if Bs.size else np.ones(r)
+    flip[flip == 0] = 1.0
+    T, Ti = T * flip, Ti * flip[:, None]
     Ab, Bb, Cb = Ti @ As @ T, Ti @ Bs, Cs @ T
     A11, A12, A21, A22 = Ab[:k, :k], Ab[:k, k:], Ab[k:, :k], Ab[k:, k:]
     B1, B2, C1, C2 = Bb[:k], Bb[k:], Cb[:, :k], Cb[:, k:]
