@@ -168,9 +168,14 @@ def test_identify_designs_the_derived_cascade_and_design_runs_alone(full_run, lo
                           "--no-tilt-zero"]) == 0
     assert sorted(p.name for p in free.iterdir()) == [".sysid-results", "figures", "ingest.json", "models.json", "models.mat",
                                                        "report.html"]
-    assert main(["design", str(free / "models.json"), "--preset", "paper", "--out", str(tmp_path / "p")]) == 0
-    paper = json.loads((tmp_path / "p" / "controller.json").read_text())
-    assert paper["preset"] == "paper" and paper["options"]["q_phidot_integral"] == 4000.0
+    # it is designed (its summary printed), but its loop on the identified models is not stable (README,
+    # "Why the paper's structure fails"): a failed design, exit 1, no controller.json to export
+    capsys.readouterr()
+    assert main(["design", str(free / "models.json"), "--preset", "paper", "--out", str(tmp_path / "p")]) == 1
+    io = capsys.readouterr()
+    assert "controller design (preset paper" in io.out and "(NOT STABLE)" in io.out
+    assert "sysid design: design failed: the designed controller does not stabilise the identified models" in io.err
+    assert not (tmp_path / "p").exists()
     # and with the default preset: the same controller as identify wrote
     capsys.readouterr()
     assert main(["design", str(out / "models.json"), "--u-limit", "40", "--out", str(tmp_path / "d")]) == 0
