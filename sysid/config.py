@@ -34,6 +34,7 @@ import tomllib
 from pathlib import Path
 
 from .errors import InputError
+from .io.jsondoc import read_text
 
 __all__ = ["path", "read_toml", "config_keys", "table_values", "config_values"]
 
@@ -57,18 +58,8 @@ def read_toml(file, *, what="configuration file"):
         column); the message names the file.
     """
     p = Path(file)
-    if p.is_dir():
-        raise InputError(f"{p}: is a folder, expected a TOML {what}")
-    try:
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{p}: no such file (expected a TOML {what})") from None
-    except OSError as exc:
-        raise InputError(f"{p}: cannot be read ({exc.strerror})") from None
-    try:
-        text = data.decode("utf-8-sig")  # a byte-order mark (Windows editors write one) is not TOML
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{p}: not UTF-8 text (byte {exc.start}); a TOML {what} is UTF-8") from None
+    # utf-8-sig: a byte-order mark (Windows editors write one) is not TOML
+    text = read_text(p, expected=f"a TOML {what}", encoding="utf-8-sig")
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

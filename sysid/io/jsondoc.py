@@ -94,6 +94,31 @@ def _depth(doc):
     return deepest
 
 
+def read_text(path, *, expected, encoding="utf-8"):
+    """The text of the file ``path``, read once (a pipe or a FIFO is read once as well).
+
+    Raises
+    ------
+    InputError
+        The file is missing, a folder, unreadable or not UTF-8 text; the message names the file and
+        ``expected`` (what it should be).
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{p}: is a folder, expected {expected}")
+    try:
+        with open(p, "rb") as fh:
+            raw = fh.read()
+    except FileNotFoundError:
+        raise InputError(f"{p}: no such file (expected {expected})") from None
+    except OSError as exc:
+        raise InputError(f"{p}: cannot be read ({exc.strerror or exc}; expected {expected})") from None
+    try:
+        return raw.decode(encoding)
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{p}: not UTF-8 text (byte {exc.start}); expected {expected}") from None
+
+
 def read_json(path, *, what):
     """The JSON document of the file ``path`` (``what``: what it should be, e.g. "a models.json
     written by identify", named in the messages).
@@ -105,19 +130,7 @@ def read_json(path, *, what):
         twice in one object, or is nested deeper than :data:`MAX_DEPTH`.
     """
     p = Path(path)
-    if p.is_dir():
-        raise InputError(f"{p}: is a folder, expected {what}")
-    try:
-        with open(p, "rb") as fh:  # one read: a pipe or a FIFO is read once as well
-            raw = fh.read()
-    except FileNotFoundError:
-        raise InputError(f"{p}: no such file (expected {what})") from None
-    except OSError as exc:
-        raise InputError(f"{p}: cannot be read ({exc.strerror or exc}; expected {what})") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{p}: not UTF-8 text (byte {exc.start}); expected {what}") from None
+    text = read_text(p, expected=what)
     try:
         doc = json.loads(text, object_pairs_hook=_pairs)
     except json.JSONDecodeError as exc:
